@@ -1,0 +1,64 @@
+"""hocbf: safety filters with high-order control barrier functions.
+
+Systems and barriers are written with CasADi; Lie derivatives of any order come from
+automatic differentiation; each control step solves a small QP whose answer is verified.
+See ``docs/conventions.md`` for how the paper's symbols map to names here.
+"""
+
+from hocbf import models  # noqa: E402  (API: hocbf.models.PlanarArm3)
+from hocbf.core.barrier import HOCBF
+from hocbf.core.bounds import InputBounds
+from hocbf.core.class_k import Linear, Power
+from hocbf.core.energy_barrier import EnergyBarrier
+from hocbf.core.euler_lagrange import EulerLagrangeSystem
+from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
+from hocbf.core.system import ControlAffineSystem
+from hocbf.errors import (
+    BoundsError,
+    DimensionError,
+    HocbfError,
+    InfeasibleQPError,
+    RelativeDegreeError,
+    SimulationError,
+    SolverNotInstalledError,
+)
+from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
+from hocbf.filters.hocbf_filter import HOCBFFilter
+from hocbf.filters.result import FilterResult, OnInfeasible
+from hocbf.filters.type2_filter import Type2Filter
+from hocbf.qp import QP, QPSolution, QPStatus
+from hocbf.sim.simulate import StatefulController, simulate
+from hocbf.sim.trajectory import Trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "QP",
+    "BoundsError",
+    "ControlAffineSystem",
+    "DimensionError",
+    "EnergyBarrier",
+    "EulerLagrangeSystem",
+    "FeasibilityConstraint",
+    "FeasibilityForm",
+    "FeasibilityGuaranteedFilter",
+    "FilterResult",
+    "HOCBF",
+    "HOCBFFilter",
+    "HocbfError",
+    "InfeasibleQPError",
+    "InputBounds",
+    "Linear",
+    "OnInfeasible",
+    "Power",
+    "QPSolution",
+    "QPStatus",
+    "RelativeDegreeError",
+    "SimulationError",
+    "SolverNotInstalledError",
+    "StatefulController",
+    "Trajectory",
+    "Type2Filter",
+    "models",
+    "simulate",
+]

@@ -1,0 +1,1 @@
+"""Symbolic core: systems, input bounds, class-K functions and barrier functions."""

@@ -1,0 +1,73 @@
+"""The feasibility constraint b_F of a HOCBF under box input bounds (paper eqs. 14-19).
+
+For a HOCBF row a(x) @ u >= c(x) (a = L_g L_f^{m-1} b, -c = L_f^m b + S + alpha_m), eq. (18)
+reads  b_F = L_f^m b + S + alpha_m(psi_{m-1}) - u_l  with
+u_l = sum_i min(-a_i u_min_i, -a_i u_max_i), which is
+
+    b_F(x, t) = -c(x) + sum_i max(a_i u_min_i(t), a_i u_max_i(t))
+              = max over the box of a @ u, minus c:
+
+b_F >= 0 exactly when the HOCBF row and the box have a common point. The energy-barrier
+literal form (54) flips the sign of the box term (PAPER-NOTES item 2); it is offered as
+``FeasibilityForm.EQ54``.
+
+The max terms are differentiated branch-wise (PAPER-NOTES item 3): the branch is picked by
+the sign of a_i (u_max when a_i >= 0); at a_i = 0 both branches give the same value.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import casadi as ca
+
+from hocbf.core.barrier import HOCBF
+
+
+class FeasibilityForm(enum.Enum):
+    """Which sign the box term of b_F carries."""
+
+    EQ18 = "eq18"  # b_F = -c + max_u a.u : the generic derivation (default)
+    EQ54 = "eq54"  # b_F = -c - max_u a.u : eq. (54) as printed, stricter
+
+
+class FeasibilityConstraint:
+    """b_F of a source HOCBF and its own relative-degree-one CBF terms (eq. 19).
+
+    The total time derivative is  d/dt b_F = L_f b_F + L_g b_F u + d_t b_F, where d_t b_F
+    comes from the rate of time-varying bounds (zero for constant bounds).
+
+    Attributes (SX, in ``source.system.x``, ``source.delta`` and the bound symbols
+    ``lower``, ``upper``, ``lower_rate``, ``upper_rate``, each (q, 1)):
+        b_F_expr, Lf_b_F_expr, Lg_b_F_expr (q, 1), dt_b_F_expr.
+    """
+
+    def __init__(self, source: HOCBF, form: FeasibilityForm = FeasibilityForm.EQ18) -> None:
+        self.source = source
+        self.form = FeasibilityForm(form)
+        system = source.system
+        q = system.n_controls
+        self.lower = ca.SX.sym("u_min", q)
+        self.upper = ca.SX.sym("u_max", q)
+        self.lower_rate = ca.SX.sym("u_min_dot", q)
+        self.upper_rate = ca.SX.sym("u_max_dot", q)
+        a = source.a_expr
+        reach = 0
+        reach_rate = 0
+        for i in range(q):
+            upper_branch = a[i] >= 0
+            reach += a[i] * ca.if_else(upper_branch, self.upper[i], self.lower[i])
+            reach_rate += a[i] * ca.if_else(upper_branch, self.upper_rate[i], self.lower_rate[i])
+        sign = 1.0 if self.form is FeasibilityForm.EQ18 else -1.0
+        self.b_F_expr = -source.c_expr + sign * reach
+        self.Lf_b_F_expr = system.lie_f(self.b_F_expr)
+        self.Lg_b_F_expr = system.lie_g(self.b_F_expr).T
+        # d/dt through the bounds: the branch choice is frozen, the bound values move.
+        self.dt_b_F_expr = sign * reach_rate
+
+    @property
+    def bound_symbols(self) -> list[ca.SX]:
+        return [self.lower, self.upper, self.lower_rate, self.upper_rate]
+
+    def __repr__(self) -> str:
+        return f"FeasibilityConstraint(source={self.source.name!r}, form={self.form.value})"

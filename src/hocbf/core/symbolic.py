@@ -1,0 +1,57 @@
+"""Small helpers shared by the symbolic layer: turning user output into CasADi SX."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hocbf.errors import DimensionError
+
+
+def to_sx(value: Any, what: str) -> ca.SX:
+    """Convert a CasADi expression, a number, a nested list or an ndarray to ``ca.SX``."""
+    if isinstance(value, ca.SX):
+        return value
+    if isinstance(value, (ca.MX, ca.DM)):
+        if isinstance(value, ca.MX):
+            raise TypeError(f"{what} must be built from SX (or numbers), got an MX expression")
+        return ca.SX(value)
+    if isinstance(value, (list, tuple)):
+        rows = [to_sx(v, what) for v in value]
+        if all(r.shape == (1, 1) for r in rows):
+            return ca.vertcat(*rows)
+        return ca.vertcat(*[r.T if r.shape[0] == 1 and r.shape[1] > 1 else r for r in rows])
+    if isinstance(value, np.ndarray):
+        if value.dtype == object:
+            return to_sx(value.tolist(), what)
+        return ca.SX(ca.DM(np.atleast_1d(value.astype(float))))
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        return ca.SX(float(value))
+    raise TypeError(f"{what} must be a CasADi SX expression, got {type(value).__name__}")
+
+
+def check_shape(expr: ca.SX, expected: tuple[int, int], what: str) -> ca.SX:
+    """Return ``expr`` shaped ``expected``; a row vector is accepted for a column."""
+    if expr.shape == expected:
+        return expr
+    if expected[1] == 1 and expr.shape == (1, expected[0]):
+        return expr.T
+    raise DimensionError(f"{what} must have shape {expected}, got {expr.shape}")
+
+
+def is_structurally_zero(expr: ca.SX) -> bool:
+    """True when every entry of ``expr`` simplifies to the constant 0."""
+    return all(ca.SX(expr[i]).is_zero() for i in range(expr.numel()))
+
+
+def as_vector(value: Any, size: int, what: str) -> np.ndarray:
+    """A finite float64 vector of length ``size``, or a DimensionError naming both shapes."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0 and size == 1:
+        arr = arr.reshape(1)
+    arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
+    if arr.shape != (size,):
+        raise DimensionError(f"{what} must have shape ({size},), got {np.shape(value)}")
+    return arr

@@ -1,0 +1,47 @@
+"""Exception hierarchy: one base, each subclass also inheriting the matching builtin."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class HocbfError(Exception):
+    """Base class of every error raised by hocbf."""
+
+
+class DimensionError(HocbfError, ValueError):
+    """An array or expression has the wrong shape."""
+
+
+class BoundsError(HocbfError, ValueError):
+    """Input bounds are malformed (lower > upper, NaN, wrong length)."""
+
+
+class ModelParameterError(HocbfError, ValueError):
+    """A model's physical parameters are invalid (non-positive, NaN, Lc > L)."""
+
+
+class RelativeDegreeError(HocbfError, ValueError):
+    """The class-K functions given do not match the barrier's relative degree."""
+
+
+class SolverNotInstalledError(HocbfError, ImportError):
+    """An optional QP backend was requested but its package is not installed."""
+
+
+class SimulationError(HocbfError, RuntimeError):
+    """A simulation could not continue (non-finite state, bad controller output)."""
+
+
+class InfeasibleQPError(HocbfError, RuntimeError):
+    """A safety-filter QP was certified infeasible and the caller asked to raise.
+
+    Attributes:
+        qp: the :class:`hocbf.qp.QP` that has no solution.
+        solution: the verified :class:`hocbf.qp.QPSolution` carrying the certificate.
+    """
+
+    def __init__(self, message: str, qp: Any = None, solution: Any = None) -> None:
+        super().__init__(message)
+        self.qp = qp
+        self.solution = solution

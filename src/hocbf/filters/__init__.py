@@ -1,0 +1,1 @@
+"""Safety filters: each builds one QP per control step and interprets its verified answer."""

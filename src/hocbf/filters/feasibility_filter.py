@@ -1,0 +1,167 @@
+"""The feasibility-guaranteed safety filter: paper QP (20) with the k_F update (22)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hocbf.core.barrier import HOCBF
+from hocbf.core.bounds import InputBounds
+from hocbf.core.class_k import Linear, Power
+from hocbf.core.energy_barrier import EnergyBarrier
+from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
+from hocbf.core.symbolic import as_vector
+from hocbf.core.system import ControlAffineSystem
+from hocbf.errors import BoundsError
+from hocbf.filters.adaptive_gain import adaptive_k_F
+from hocbf.filters.hocbf_filter import check_bounds, checked_nominal, interpret
+from hocbf.filters.remark2 import remark2_delta
+from hocbf.filters.result import FilterResult, OnInfeasible
+from hocbf.qp import QP, solve_qp
+
+
+class FeasibilityGuaranteedFilter:
+    """min ||u - u_nom||^2  s.t.  HOCBF row,  L_f b_F + L_g b_F u + k_F alpha_F(b_F) >= 0,  u in U.
+
+    k_F is set at every step by Theorem 1 (QP 22, closed form, k_F >= 0). When
+    b_F <= ``b_F_tol`` Theorem 1 does not apply and Remark 2 scales the class-K terms of
+    the barrier b_F is derived from (eqs. 30-31) until b_F > b_F_tol; ``info["remark2"]``
+    records it. If no scaling restores b_F > 0, k_F = k_F0 is used and
+    ``info["k_F_rule"] = "theorem1_not_applicable"``.
+
+    Args:
+        system: the controlled system.
+        barrier: a :class:`HOCBF` (b_F derived from it by eq. 18) or an
+            :class:`EnergyBarrier` (HOCBF row of its position barrier, b_F from b_D: the
+            paper's QP 55).
+        bounds: the input box; must be finite (b_F measures what the box can do).
+        k_F0: reference gain k_F0 >= 0 of QP (22).
+        alpha_F: class-K function of the feasibility row (eq. 19).
+        solver: QP backend name. on_infeasible: as for :class:`HOCBFFilter`.
+        b_F_tol: Remark 2 fires when b_F <= b_F_tol (units of b_F).
+        form: feasibility form for a plain HOCBF (an EnergyBarrier carries its own).
+
+    ``info`` per step: ``b``, ``b_F``, ``k_F``, ``k_F_rule``, ``remark2``, ``delta``,
+    ``psi`` (of the row's barrier) and the QP diagnostics of :class:`HOCBFFilter`.
+    """
+
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        barrier: HOCBF | EnergyBarrier,
+        bounds: InputBounds,
+        k_F0: float = 1.0,
+        alpha_F: Linear | Power | None = None,
+        solver: str = "daqp",
+        on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
+        b_F_tol: float = 1e-9,
+        form: FeasibilityForm = FeasibilityForm.EQ18,
+    ) -> None:
+        if isinstance(barrier, EnergyBarrier):
+            row, feasibility = barrier.barrier, barrier.feasibility
+        elif isinstance(barrier, HOCBF):
+            row, feasibility = barrier, FeasibilityConstraint(barrier, form)
+        else:
+            raise TypeError(
+                f"barrier must be a HOCBF or EnergyBarrier, got {type(barrier).__name__}"
+            )
+        if row.system is not system:
+            raise ValueError(f"barrier '{row.name}' was built for another system")
+        check_bounds(system, bounds)
+        if not bounds.is_finite:
+            raise BoundsError("FeasibilityGuaranteedFilter needs finite input bounds")
+        if not (np.isfinite(k_F0) and k_F0 >= 0):
+            raise ValueError(f"k_F0 must be a finite number >= 0, got {k_F0!r}")
+        self.system, self.barrier, self.bounds = system, barrier, bounds
+        self.row, self.feasibility = row, feasibility
+        self.k_F0 = float(k_F0)
+        self.alpha_F = alpha_F if alpha_F is not None else Linear(1.0)
+        self.solver = solver
+        self.on_infeasible = OnInfeasible.parse(on_infeasible)
+        self.b_F_tol = float(b_F_tol)
+        self.name = row.name
+        self._terms, self._b_F = _compile_terms(row, feasibility)
+        self._H = np.eye(system.n_controls)
+        self._names = (f"hocbf:{row.name}", f"feasibility:{row.name}")
+        self._ones = np.ones(feasibility.source.relative_degree)
+
+    def b_F(self, t: float, x: Any, delta: Any = None) -> float:
+        """b_F at time t [s] and state x (n,), with Remark 2 scalings delta (default ones)."""
+        lo, hi = self.bounds.at(t)
+        d = self._ones if delta is None else delta
+        return float(self._b_F(as_vector(x, self.system.n_states, "x"), d, lo, hi))
+
+    def build_qp(self, t: float, x: Any, u_nom: Any) -> QP:
+        """The QP (20) at time t [s], state x (n,), nominal u_nom (q,), k_F from (22)."""
+        return self._step(t, x, u_nom)[0]
+
+    def solve(self, t: float, x: Any, u_nom: Any) -> FilterResult:
+        """Filter u_nom (q,) at time t [s] and state x (n,)."""
+        qp, info = self._step(t, x, u_nom)
+        return interpret(qp, solve_qp(qp, self.solver), self.on_infeasible, info)
+
+    def _step(self, t: float, x: Any, u_nom: Any) -> tuple[QP, dict[str, Any]]:
+        x = as_vector(x, self.system.n_states, "x")
+        u_nom = checked_nominal(u_nom, self.system.n_controls)
+        lo, hi = self.bounds.at(t)
+        dlo, dhi = self.bounds.rate(t)
+        delta, fired = self._ones, False
+        if float(self._b_F(x, delta, lo, hi)) <= self.b_F_tol:
+            fired = True
+            delta = remark2_delta(
+                lambda d: float(self._b_F(x, d, lo, hi)),
+                self.feasibility.source,
+                x,
+                self.b_F_tol,
+            )
+        a, c, b_F, drift, Lg_b_F, psi, b = (
+            np.asarray(v, dtype=float).reshape(-1) for v in self._terms(x, delta, lo, hi, dlo, dhi)
+        )
+        b_F, drift, c0 = float(b_F[0]), float(drift[0]), float(c[0])
+        if b_F > 0:
+            gain = adaptive_k_F(self.k_F0, float(self.alpha_F(b_F)), drift, Lg_b_F, a, -c0, lo, hi)
+            k_F, rule = gain.k_F, gain.rule
+        else:
+            k_F, rule = self.k_F0, "theorem1_not_applicable"
+        A = np.vstack([a, Lg_b_F])
+        rhs = np.array([c0, -(drift + k_F * self.alpha_F(b_F))])
+        qp = QP(self._H, -u_nom, A, rhs, lo, hi, self._names)
+        info = {
+            "b": b,
+            "psi": psi,
+            "b_F": b_F,
+            "k_F": k_F,
+            "k_F_rule": rule,
+            "remark2": fired,
+            "delta": np.array(delta, dtype=float),
+        }
+        return qp, info
+
+    def __repr__(self) -> str:
+        return (
+            f"FeasibilityGuaranteedFilter(barrier={self.barrier!r}, k_F0={self.k_F0}, "
+            f"alpha_F={self.alpha_F}, form={self.feasibility.form.value}, solver={self.solver!r})"
+        )
+
+
+def _compile_terms(row: HOCBF, feas: FeasibilityConstraint) -> tuple[ca.Function, ca.Function]:
+    """One Function for every per-step term, and a small one for b_F alone (Remark 2)."""
+    source = feas.source
+    x = row.system.x
+    delta = source.delta
+    a, c = row.a_expr, row.c_expr
+    psi, b = ca.vertcat(*row.psi_exprs), row.b_expr
+    if source is not row:  # energy barrier: Remark 2 scales b_D's terms, the row keeps delta = 1
+        ones = ca.DM.ones(row.relative_degree)
+        a, c, psi = (ca.substitute(e, row.delta, ones) for e in (a, c, psi))
+    drift = feas.Lf_b_F_expr + feas.dt_b_F_expr
+    inputs = [x, delta, *feas.bound_symbols]
+    terms = ca.Function(
+        f"{row.name}_feasibility_terms",
+        inputs,
+        [a, c, feas.b_F_expr, drift, feas.Lg_b_F_expr, psi, b],
+    )
+    b_F = ca.Function(f"{row.name}_b_F", [x, delta, feas.lower, feas.upper], [feas.b_F_expr])
+    return terms, b_F

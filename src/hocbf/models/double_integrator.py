@@ -1,0 +1,31 @@
+"""The planar double integrator p'' = u, state x = [p, v] (m, m/s), input in m/s^2."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hocbf.core.system import ControlAffineSystem
+
+
+def double_integrator(dim: int = 2, name: str = "double_integrator") -> ControlAffineSystem:
+    """A double integrator in ``dim`` dimensions: x = [p (dim,), v (dim,)], u (dim,)."""
+    if int(dim) != dim or dim < 1:
+        raise ValueError(f"dim must be a positive integer, got {dim!r}")
+    dim = int(dim)
+    g = ca.vertcat(ca.SX.zeros(dim, dim), ca.SX.eye(dim))
+    return ControlAffineSystem(
+        lambda x: ca.vertcat(x[dim:], ca.SX.zeros(dim)), lambda x: g, 2 * dim, dim, name
+    )
+
+
+def disc_obstacle(center: tuple[float, ...], radius: float):
+    """h(x) = |p - center|^2 - radius^2 (m^2) for a state x = [p, v]."""
+    if radius <= 0:
+        raise ValueError(f"radius must be > 0 [m], got {radius!r}")
+    c = ca.DM(list(center))
+
+    def h(x: ca.SX) -> ca.SX:
+        d = x[: c.numel()] - c
+        return ca.dot(d, d) - radius**2
+
+    return h

@@ -1,0 +1,273 @@
+"""Solver adapters: the only code in hocbf that knows a QP solver's format.
+
+Each adapter takes a :class:`~hocbf.qp.problem.QP` (``A u >= c``, box bounds) and
+returns a :class:`RawResult` with the backend's claim normalised to a :class:`RawFlag`.
+Nothing here is trusted: :func:`hocbf.qp.solve_qp` verifies every claim.
+
+Backends and their formats:
+
+* ``daqp`` (default, required dependency): ``blower <= [u; A u] <= bupper``, the
+  first n entries being simple bounds. Takes +-inf directly (tested against quadprog
+  on random problems with infinite bounds: same points and flags as with +-1e30).
+* ``quadprog`` (GPL, optional): ``min 1/2 u'Gu - a'u  s.t.  C' u >= b``; signals
+  infeasibility only through a ValueError message.
+* ``osqp`` (optional): ``l <= [A; I] u <= u_``, ADMM, so first-order accuracy; run
+  with eps_abs = eps_rel = 1e-9 and polishing.
+* ``clarabel`` (optional): ``A u + s = b, s >= 0`` (interior point).
+
+Optional backends are imported on first use, so ``import hocbf.qp`` never imports them.
+"""
+
+from __future__ import annotations
+
+import enum
+import importlib
+import sys
+from collections.abc import Callable
+from types import ModuleType
+from typing import NamedTuple
+
+import numpy as np
+
+from hocbf.errors import HocbfError, SolverNotInstalledError
+from hocbf.qp.problem import QP
+
+
+class UnknownSolverError(HocbfError, ValueError):
+    """A solver name that is not one of :data:`SOLVERS`."""
+
+
+class RawFlag(str, enum.Enum):
+    """A backend's own claim, before verification (a str so it logs as plain text)."""
+
+    OPTIMAL = "optimal"
+    INFEASIBLE = "infeasible"
+    ERROR = "error"
+
+
+class RawResult(NamedTuple):
+    """Unverified backend output.
+
+    Attributes:
+        u: (n,) point when ``flag`` is OPTIMAL, else None (backends return garbage
+            iterates on failure; passing them on would invite their use).
+        flag: the backend's claim.
+        iterations: iteration count if the backend reports one.
+        message: the backend's own status text, for ``QPSolution.reason``.
+    """
+
+    u: np.ndarray | None
+    flag: RawFlag
+    iterations: int | None
+    message: str
+
+
+# name -> (module to import, pip extra). daqp is a requirement, so its hint has no extra.
+_MODULES: dict[str, tuple[str, str]] = {
+    "daqp": ("daqp", "pip install daqp"),
+    "quadprog": ("quadprog", "pip install 'hocbf[quadprog]'"),
+    "osqp": ("osqp", "pip install 'hocbf[osqp]'"),
+    "clarabel": ("clarabel", "pip install 'hocbf[clarabel]'"),
+}
+SOLVERS: tuple[str, ...] = tuple(_MODULES)
+"""Every backend name :func:`hocbf.qp.solve_qp` accepts, installed or not."""
+
+
+def _load(solver: str) -> ModuleType:
+    """Import a backend's module, or raise SolverNotInstalledError with the pip hint."""
+    module_name, hint = _MODULES[solver]
+    # sys.modules lookup first: the daqp path runs at 1 kHz and import_module costs ~1 us.
+    # A None entry (an import that failed before, or a test blocking it) falls through.
+    module = sys.modules.get(module_name)
+    if module is not None:
+        return module
+    try:
+        return importlib.import_module(module_name)
+    except ImportError as err:
+        raise SolverNotInstalledError(
+            f"solver {solver!r} needs the optional package {module_name}: {hint} ({err})"
+        ) from err
+
+
+def available_solvers() -> list[str]:
+    """Names in :data:`SOLVERS` whose package imports (this imports them)."""
+    names = []
+    for name in SOLVERS:
+        try:
+            _load(name)
+        except SolverNotInstalledError:
+            continue
+        names.append(name)
+    return names
+
+
+# --- daqp -----------------------------------------------------------------------------
+
+# DAQP reads sense as a C int array and copies it into its own workspace (setup_daqp
+# mallocs work->sense), so one zero array per size can be shared across calls.
+_DAQP_SENSE: dict[int, np.ndarray] = {}
+_INF_ROWS: dict[int, np.ndarray] = {}
+_DAQP_INFEASIBLE = -1
+# Exit flags from DAQP's constants.h; 2 (soft optimal) needs soft rows, which we never use.
+_DAQP_EXITFLAGS = {
+    2: "soft optimal",
+    1: "optimal",
+    -1: "infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit reached",
+    -5: "nonconvex (H could not be factored)",
+    -6: "overdetermined initial active set",
+    -7: "time limit reached",
+}
+# Formatted once: building the string per call would cost ~0.5 us on the 1 kHz path.
+_DAQP_MESSAGES = {flag: f"daqp exitflag {flag}: {text}" for flag, text in _DAQP_EXITFLAGS.items()}
+
+
+def solve_daqp(qp: QP, primal_tol: float | None = None) -> RawResult:
+    """DAQP adapter (hot path: one call per control step).
+
+    Args:
+        qp: the problem.
+        primal_tol: DAQP's primal feasibility tolerance; None keeps its default (1e-6,
+            equal to PRIMAL_TOL). Tighter values are used where a point must sit inside
+            the box to round-off (:func:`hocbf.qp.closest_least_violation`).
+    """
+    daqp = _load("daqp")
+    n, k = qp.A.shape[1], qp.A.shape[0]
+    sense = _DAQP_SENSE.get(n + k)
+    if sense is None:
+        sense = _DAQP_SENSE.setdefault(n + k, np.zeros(n + k, dtype=np.intc))
+    inf_rows = _INF_ROWS.get(k)
+    if inf_rows is None:
+        inf_rows = _INF_ROWS.setdefault(k, np.full(k, np.inf))
+    # A u >= c is c <= A u <= +inf; the first n entries are the box.
+    bupper = np.concatenate((qp.upper, inf_rows))
+    blower = np.concatenate((qp.lower, qp.c))
+    if primal_tol is None:
+        x, _, exitflag, info = daqp.solve(qp.H, qp.q, qp.A, bupper, blower, sense)
+    else:
+        x, _, exitflag, info = daqp.solve(
+            qp.H, qp.q, qp.A, bupper, blower, sense, primal_tol=primal_tol
+        )
+    message = _DAQP_MESSAGES.get(exitflag) or f"daqp exitflag {exitflag}: unknown"
+    if exitflag > 0:
+        return RawResult(x, RawFlag.OPTIMAL, info["iterations"], message)
+    flag = RawFlag.INFEASIBLE if exitflag == _DAQP_INFEASIBLE else RawFlag.ERROR
+    return RawResult(None, flag, info["iterations"], message)
+
+
+# --- quadprog -------------------------------------------------------------------------
+
+# quadprog's only infeasibility signal; compared for equality, not by substring.
+_QUADPROG_INFEASIBLE = "constraints are inconsistent, no solution"
+
+
+def solve_quadprog(qp: QP) -> RawResult:
+    """quadprog adapter: ``min 1/2 u'Gu - a'u  s.t.  C' u >= b`` (Goldfarb-Idnani)."""
+    quadprog = _load("quadprog")
+    eye = np.eye(qp.n)
+    has_lower = np.isfinite(qp.lower)
+    has_upper = np.isfinite(qp.upper)
+    # Infinite box sides are dropped: quadprog has no notion of an absent bound.
+    C = np.vstack((qp.A, eye[has_lower], -eye[has_upper])).T
+    b = np.concatenate((qp.c, qp.lower[has_lower], -qp.upper[has_upper]))
+    try:
+        if b.size:
+            x, _, _, iters, _, _ = quadprog.solve_qp(qp.H, -qp.q, C, b, 0)
+        else:
+            # quadprog indexes C[0] even when C has zero columns, so call it without C.
+            x, _, _, iters, _, _ = quadprog.solve_qp(qp.H, -qp.q)
+    except ValueError as err:
+        flag = RawFlag.INFEASIBLE if str(err) == _QUADPROG_INFEASIBLE else RawFlag.ERROR
+        return RawResult(None, flag, None, f"quadprog: {err}")
+    return RawResult(x, RawFlag.OPTIMAL, int(iters[0]), "quadprog: solved")
+
+
+# --- osqp -----------------------------------------------------------------------------
+
+# ADMM stops at eps_abs + eps_rel * scale; the defaults (1e-3) give points that fail the
+# residual check, 1e-9 with polishing gives active-set accuracy on small problems.
+_OSQP_SETTINGS = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100_000}
+_OSQP_INFEASIBLE = ("primal infeasible", "primal infeasible inaccurate")
+
+
+def solve_osqp(qp: QP) -> RawResult:
+    """OSQP adapter: ``l <= [A; I] u <= u`` in sparse upper-triangular format."""
+    osqp = _load("osqp")
+    from scipy import sparse  # scipy is a requirement; deferred with the backend
+
+    P = sparse.triu(qp.H, format="csc")
+    M = sparse.vstack((sparse.csc_matrix(qp.A), sparse.identity(qp.n)), format="csc")
+    lo = np.concatenate((qp.c, qp.lower))
+    hi = np.concatenate((np.full(qp.k, np.inf), qp.upper))
+    # osqp 1.0 renamed "polish" to "polishing" (the old name warns).
+    major = int(str(getattr(osqp, "__version__", "1")).split(".")[0])
+    polish = {"polishing": True} if major >= 1 else {"polish": True}
+    solver = osqp.OSQP()
+    solver.setup(P, qp.q, M, lo, hi, **_OSQP_SETTINGS, **polish)
+    try:
+        result = solver.solve(raise_error=False)
+    except TypeError:  # osqp < 1.0 has no raise_error and never raises
+        result = solver.solve()
+    status = result.info.status
+    message = f"osqp: {status}"
+    # Status strings are identical in osqp 0.6 and 1.x, unlike the integer codes.
+    if status == "solved":
+        return RawResult(np.array(result.x), RawFlag.OPTIMAL, result.info.iter, message)
+    flag = RawFlag.INFEASIBLE if status in _OSQP_INFEASIBLE else RawFlag.ERROR
+    return RawResult(None, flag, result.info.iter, message)
+
+
+# --- clarabel -------------------------------------------------------------------------
+
+
+def solve_clarabel(qp: QP) -> RawResult:
+    """Clarabel adapter: ``G u + s = h, s >= 0`` with ``G = [-A; I; -I]``."""
+    clarabel = _load("clarabel")
+    from scipy import sparse
+
+    eye = np.eye(qp.n)
+    has_lower = np.isfinite(qp.lower)
+    has_upper = np.isfinite(qp.upper)
+    # A u >= c  <=>  -A u + s = -c;  u <= upper  <=>  u + s = upper;  u >= lower likewise.
+    G = np.vstack((-qp.A, eye[has_upper], -eye[has_lower]))
+    h = np.concatenate((-qp.c, qp.upper[has_upper], -qp.lower[has_lower]))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    cones = [clarabel.NonnegativeConeT(h.size)] if h.size else []
+    solver = clarabel.DefaultSolver(
+        sparse.triu(qp.H, format="csc"), qp.q, sparse.csc_matrix(G), h, cones, settings
+    )
+    solution = solver.solve()
+    status = solution.status
+    message = f"clarabel: {status}"
+    if status == clarabel.SolverStatus.Solved:
+        return RawResult(np.array(solution.x), RawFlag.OPTIMAL, solution.iterations, message)
+    infeasible = status == clarabel.SolverStatus.PrimalInfeasible
+    flag = RawFlag.INFEASIBLE if infeasible else RawFlag.ERROR
+    return RawResult(None, flag, solution.iterations, message)
+
+
+_ADAPTERS: dict[str, Callable[[QP], RawResult]] = {
+    "daqp": solve_daqp,
+    "quadprog": solve_quadprog,
+    "osqp": solve_osqp,
+    "clarabel": solve_clarabel,
+}
+
+
+def solve_raw(qp: QP, solver: str = "daqp") -> RawResult:
+    """Run one backend on ``qp`` and return its unverified claim.
+
+    Raises:
+        UnknownSolverError: ``solver`` is not in :data:`SOLVERS` (message lists them).
+        SolverNotInstalledError: the backend's package is missing (message: pip hint).
+    """
+    adapter = _ADAPTERS.get(solver)
+    if adapter is None:
+        raise UnknownSolverError(
+            f"unknown solver {solver!r}; valid names are {', '.join(SOLVERS)} "
+            f"(installed: {', '.join(available_solvers())})"
+        )
+    return adapter(qp)

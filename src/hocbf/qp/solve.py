@@ -1,0 +1,58 @@
+"""Solve a QP with a backend, then verify the backend's claim instead of trusting it."""
+
+from __future__ import annotations
+
+import math
+
+from hocbf.qp.backends import RawFlag, solve_raw
+from hocbf.qp.problem import QP, QPSolution, QPStatus
+from hocbf.qp.verify import PRIMAL_TOL, min_worst_violation, residual, worst_row
+
+# Constant text on the hot path: formatting a float costs about a microsecond per step.
+_OPTIMAL_REASON = "backend reported optimal and the point's residual is within PRIMAL_TOL"
+
+
+def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
+    """Solve ``qp`` with ``solver`` and return a verified :class:`QPSolution`.
+
+    Verification (the backend's flag is a claim, not a fact):
+
+    * optimal and ``residual(qp, u) <= PRIMAL_TOL``  -> OPTIMAL;
+    * optimal but the residual is larger              -> FAILED (u kept for diagnosis);
+    * infeasible and :func:`certify_infeasible` agrees -> INFEASIBLE, u None;
+    * infeasible but a point within PRIMAL_TOL exists -> FAILED;
+    * backend error                                    -> FAILED with its message.
+
+    Args:
+        qp: the problem (see :class:`QP` for the checked and unchecked constructors).
+        solver: one of :data:`hocbf.qp.backends.SOLVERS`; ``"daqp"`` is always installed.
+
+    Raises:
+        UnknownSolverError: unknown ``solver`` (the message lists the valid names).
+        SolverNotInstalledError: the backend is not installed (the message has the pip hint).
+    """
+    raw = solve_raw(qp, solver)
+    if raw.flag is RawFlag.OPTIMAL and raw.u is not None:
+        res = residual(qp, raw.u)
+        if res <= PRIMAL_TOL:
+            return QPSolution(QPStatus.OPTIMAL, raw.u, res, solver, _OPTIMAL_REASON, raw.iterations)
+        reason = (
+            f"{raw.message}, but its point violates {worst_row(qp, raw.u)} by {res:.3e} "
+            f"(scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
+        )
+        return QPSolution(QPStatus.FAILED, raw.u, res, solver, reason, raw.iterations)
+    if raw.flag is RawFlag.INFEASIBLE:
+        least = min_worst_violation(qp)
+        if least > PRIMAL_TOL:
+            reason = (
+                f"{raw.message}; certified: every input in the box violates some row by at "
+                f"least {least:.3e} (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
+            )
+            return QPSolution(QPStatus.INFEASIBLE, None, math.nan, solver, reason, raw.iterations)
+        reason = (
+            f"{raw.message}, but the certificate disagrees: an input in the box violates "
+            f"the rows by only {least:.3e} <= PRIMAL_TOL = {PRIMAL_TOL:g}"
+        )
+        return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, raw.iterations)
+    reason = f"backend failed: {raw.message}"
+    return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, raw.iterations)

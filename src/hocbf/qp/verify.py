@@ -1,0 +1,205 @@
+"""Independent checks of a backend's answer, and the least-violation fallback input.
+
+Every number here uses one measure of violation: general row i is scaled by
+``s_i = max(1, ||A_i||_inf)`` so that a row written in large units (a torque-level
+HOCBF row with entries ~1e3) is not judged more harshly than a unit row; box bounds are
+rows of the identity, so their scale is 1. With that measure:
+
+* :func:`residual` of a point u is its worst scaled violation;
+* :func:`least_violation` minimises that worst violation over the box (an LP);
+* a QP is *feasible within tolerance* iff the minimum is <= :data:`PRIMAL_TOL`, which
+  is exactly when :func:`certify_infeasible` is False.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+from scipy.optimize import linprog
+
+from hocbf.errors import DimensionError, HocbfError
+from hocbf.qp.backends import RawFlag, solve_daqp
+from hocbf.qp.problem import QP
+
+log = logging.getLogger(__name__)
+
+PRIMAL_TOL = 1e-6
+"""A solution is OPTIMAL only if its :func:`residual` is <= PRIMAL_TOL; a QP is
+certified infeasible only if its least worst scaled violation exceeds PRIMAL_TOL.
+Equal to DAQP's default primal tolerance, so DAQP's own accepted points pass."""
+
+# Largest box violation of an LP/QP point that is treated as round-off and clipped.
+_ROUNDOFF = 1e-9
+# Tolerances handed to HiGHS, well below PRIMAL_TOL so the certificate decides it.
+_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+
+
+class VerificationError(HocbfError, RuntimeError):
+    """A certificate computation itself failed (an LP solver failure or a bug)."""
+
+
+def row_scales(A: np.ndarray) -> np.ndarray:
+    """(k,) scale ``max(1, ||A_i||_inf)`` of each general row of A (k, n)."""
+    if A.shape[0] == 0:
+        return np.ones(0)
+    return np.maximum(1.0, np.abs(A).max(axis=1))
+
+
+def residual(qp: QP, u: np.ndarray) -> float:
+    """Worst violation of ``u`` (n,) over the scaled rows and the box; 0 if none.
+
+    Returns ``inf`` for a non-finite u, so NaN can never pass a ``<= tol`` test.
+    Hot path (called after every solve): the row scales are computed only when a row
+    is actually violated, since scaling cannot turn a satisfied row into a violated one.
+    """
+    if u.shape != qp.q.shape:
+        raise DimensionError(f"u must have shape (n,) = {qp.q.shape}, got {u.shape}")
+    if not np.isfinite(u).all():
+        return math.inf
+    # One fused box expression: each numpy call costs ~1 us on arrays this small.
+    worst = max(0.0, float(np.maximum(qp.lower - u, u - qp.upper).max()))
+    if qp.A.shape[0]:
+        gap = qp.c - qp.A @ u
+        if gap.max() > 0.0:
+            worst = max(worst, float((gap / row_scales(qp.A)).max()))
+    return worst
+
+
+def worst_row(qp: QP, u: np.ndarray) -> str:
+    """Label of the constraint (row or box side) that ``u`` violates most, for messages."""
+    below, above = qp.lower - u, u - qp.upper
+    i, j = int(np.argmax(below)), int(np.argmax(above))
+    candidates = [(float(below[i]), f"the lower bound of u[{i}]")]
+    candidates.append((float(above[j]), f"the upper bound of u[{j}]"))
+    if qp.k:
+        scaled = (qp.c - qp.A @ u) / row_scales(qp.A)
+        i = int(np.argmax(scaled))
+        candidates.append((float(scaled[i]), qp.row_label(i)))
+    return max(candidates, key=lambda item: item[0])[1]
+
+
+def _one_row_least_violation(qp: QP) -> float:
+    """Closed-form least worst scaled violation for exactly one row ``a u >= c``.
+
+    The best a box can do is ``max_{lower<=u<=upper} a u``: each coordinate sits at the
+    bound matching the sign of ``a_j``. Zero coefficients are masked out rather than
+    multiplied, since 0 * inf is NaN where the contribution is 0.
+    """
+    a = qp.A[0]
+    pos, neg = a > 0, a < 0
+    best = float(a[pos] @ qp.upper[pos] + a[neg] @ qp.lower[neg])
+    return max(0.0, float((qp.c[0] - best) / row_scales(qp.A)[0]))
+
+
+def least_violation(qp: QP) -> tuple[np.ndarray, float]:
+    """The bounded input minimising the worst scaled row violation.
+
+    Solves with HiGHS the LP over ``(u, s)``::
+
+        min s   s.t.   A_i u / s_i + s >= c_i / s_i  (each row),  lower <= u <= upper,  s >= 0
+
+    Returns:
+        u: (n,) a minimiser, inside the box exactly.
+        s_star: worst scaled violation of that u (recomputed from u, not taken from the
+            LP, so that ``u`` and ``s_star`` agree to the last bit).
+
+    Raises:
+        VerificationError: HiGHS did not reach optimality (the LP is always feasible and
+            bounded, so that is a numerical failure), or its u left the box.
+    """
+    n, k = qp.n, qp.k
+    if np.any(qp.lower > qp.upper):
+        raise VerificationError("the box is empty (lower > upper); nothing can be bounded")
+    if k == 0:
+        # Any point in the box violates nothing; take the one closest to 0.
+        return np.clip(np.zeros(n), qp.lower, qp.upper), 0.0
+    scale = row_scales(qp.A)
+    cost = np.zeros(n + 1)
+    cost[n] = 1.0
+    # linprog wants A_ub z <= b_ub: -(A_i / s_i) u - s <= -c_i / s_i.
+    A_ub = np.hstack((-qp.A / scale[:, None], -np.ones((k, 1))))
+    b_ub = -qp.c / scale
+    bounds = np.vstack((np.column_stack((qp.lower, qp.upper)), [[0.0, np.inf]]))
+    result = linprog(
+        cost, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs", options=_HIGHS_OPTIONS
+    )
+    if result.status != 0:
+        raise VerificationError(f"least-violation LP failed: {result.message}")
+    u = _into_box(qp, result.x[:n], "least-violation LP")
+    return u, _row_violation(qp, u, scale)
+
+
+def certify_infeasible(qp: QP) -> bool:
+    """True iff ``{u : A u >= c, lower <= u <= upper}`` is empty beyond PRIMAL_TOL.
+
+    Independent of every QP backend: zero rows -> only an empty box; one row -> closed
+    form; more rows -> the HiGHS LP of :func:`least_violation`. Infeasible means the
+    least worst scaled violation exceeds :data:`PRIMAL_TOL`.
+    """
+    return min_worst_violation(qp) > PRIMAL_TOL
+
+
+def min_worst_violation(qp: QP) -> float:
+    """Least worst scaled row violation over the box (``inf`` if the box is empty)."""
+    if np.any(qp.lower > qp.upper):
+        return math.inf
+    if qp.k == 0:
+        return 0.0
+    if qp.k == 1:
+        return _one_row_least_violation(qp)
+    return least_violation(qp)[1]
+
+
+def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
+    """Among the least-violating bounded inputs, the one minimising the QP objective.
+
+    This is the documented fallback input of the safety filters when their QP is
+    infeasible: it violates the rows as little as the bounds allow (in the scaled
+    worst-case sense) and otherwise stays as close to the nominal input as the QP says.
+    Solves :func:`least_violation`, then the QP with each row relaxed to
+    ``A_i u >= c_i - (s_star + margin) s_i`` with DAQP at a tight primal tolerance.
+
+    Returns:
+        u: (n,) inside the box exactly.
+        s_star: worst scaled row violation of ``u``; equals the LP optimum up to
+            PRIMAL_TOL (the relaxation margin plus DAQP's tolerance).
+    """
+    u_lv, s_lv = least_violation(qp)
+    scale = row_scales(qp.A)
+    # The margin absorbs the round-off of the LP point so the relaxed QP is feasible.
+    margin = 1e-9 * (1.0 + s_lv)
+    relaxed = QP(qp.H, qp.q, qp.A, qp.c - (s_lv + margin) * scale, qp.lower, qp.upper, qp.row_names)
+    raw = solve_daqp(relaxed, primal_tol=1e-10)
+    if raw.flag is not RawFlag.OPTIMAL or raw.u is None:
+        log.warning("relaxed QP not solved (%s); falling back to the LP point", raw.message)
+        return u_lv, s_lv
+    u = _into_box(qp, raw.u, "relaxed QP")
+    s = _row_violation(qp, u, scale)
+    if s > s_lv + PRIMAL_TOL:
+        log.warning("relaxed QP point violates by %.3e > LP %.3e; using the LP point", s, s_lv)
+        return u_lv, s_lv
+    return u, s
+
+
+def _row_violation(qp: QP, u: np.ndarray, scale: np.ndarray) -> float:
+    """Worst scaled row violation of u, ignoring the box (callers put u in the box)."""
+    if qp.k == 0:
+        return 0.0
+    return max(0.0, float(((qp.c - qp.A @ u) / scale).max()))
+
+
+def _into_box(qp: QP, u: np.ndarray, source: str) -> np.ndarray:
+    """Clip round-off (<= 1e-9) of a solver's point into the box; more is a bug.
+
+    HiGHS and DAQP (at primal_tol 1e-10) put bound-active coordinates on the bound up
+    to floating round-off; anything beyond 1e-9 would mean a solver ignored the box,
+    and silently clipping that would hide a wrong fallback input.
+    """
+    outside = max(0.0, float((qp.lower - u).max()), float((u - qp.upper).max()))
+    if outside > _ROUNDOFF:
+        raise VerificationError(
+            f"{source} returned a point {outside:.3e} outside the box (> {_ROUNDOFF:g})"
+        )
+    return np.clip(u, qp.lower, qp.upper)

@@ -1,0 +1,190 @@
+"""Fixed-step RK4 closed-loop simulation with a zero-order hold on the input."""
+
+from __future__ import annotations
+
+import datetime
+import platform
+import time
+from collections.abc import Callable
+from importlib import metadata as importlib_metadata
+from typing import Any, Protocol, runtime_checkable
+
+import casadi as ca
+import numpy as np
+
+from hocbf.core.symbolic import as_vector
+from hocbf.core.system import ControlAffineSystem
+from hocbf.errors import InfeasibleQPError, SimulationError
+from hocbf.filters.result import FilterResult, OnInfeasible
+from hocbf.qp import QPStatus
+from hocbf.sim.trajectory import Trajectory
+
+
+class SafetyFilter(Protocol):
+    def solve(self, t: float, x: np.ndarray, u_nom: np.ndarray) -> FilterResult: ...
+
+
+@runtime_checkable
+class StatefulController(Protocol):
+    """A nominal controller with internal state z (e.g. a PID integrator).
+
+    ``simulate`` owns z: it calls ``output(t, x, z)`` for u_nom at the start of each
+    step and ``update(t, x, z, dt)`` for the next z.
+    """
+
+    def initial_state(self) -> np.ndarray: ...
+
+    def output(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray: ...
+
+    def update(self, t: float, x: np.ndarray, z: np.ndarray, dt: float) -> np.ndarray: ...
+
+
+Controller = Callable[[float, np.ndarray], Any] | StatefulController
+
+
+def rk4_step_function(system: ControlAffineSystem) -> ca.Function:
+    """CasADi Function (x, u, dt) -> x after one RK4 step with u held constant."""
+    x = ca.SX.sym("x", system.n_states)
+    u = ca.SX.sym("u", system.n_controls)
+    dt = ca.SX.sym("dt")
+    F = system.dynamics_function
+    k1 = F(x, u)
+    k2 = F(x + dt / 2 * k1, u)
+    k3 = F(x + dt / 2 * k2, u)
+    k4 = F(x + dt * k3, u)
+    return ca.Function("rk4_step", [x, u, dt], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def simulate(
+    system: ControlAffineSystem,
+    controller: Controller,
+    safety_filter: SafetyFilter | None = None,
+    *,
+    x0: Any,
+    dt: float = 1e-3,
+    duration: float = 10.0,
+    on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
+    progress: Callable[[int, int], None] | None = None,
+) -> Trajectory:
+    """Run the closed loop x' = f(x) + g(x) u for ``duration`` seconds in steps of ``dt``.
+
+    At each step k: u_nom = controller(t_k, x_k); u = safety_filter.solve(t_k, x_k, u_nom).u
+    (or u_nom without a filter); x_{k+1} = RK4(x_k, u, dt).
+
+    Args:
+        system: the plant.
+        controller: ``(t, x) -> u_nom`` (q,), or a :class:`StatefulController`.
+        safety_filter: any object with ``solve(t, x, u_nom) -> FilterResult``; None runs
+            the nominal loop (status NOT_ACTIVE at every step).
+        x0: initial state (n,).
+        dt: step [s], > 0. duration: horizon [s]; N = round(duration / dt) steps.
+        on_infeasible: ``"fallback"`` keeps going with the filter's fallback input;
+            ``"raise"`` stops with :class:`InfeasibleQPError` at the first certified
+            infeasible QP.
+        progress: optional callback (step, n_steps), called every 1 % of the run.
+
+    Raises:
+        SimulationError: the state or an input became NaN/inf (the step is named).
+    """
+    policy = OnInfeasible.parse(on_infeasible)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
+    if not (np.isfinite(duration) and duration >= dt):
+        raise ValueError(f"duration must be finite and >= dt={dt} [s], got {duration!r}")
+    n_steps = int(round(duration / dt))
+    n, q = system.n_states, system.n_controls
+    x = as_vector(x0, n, "x0").copy()
+    if not np.isfinite(x).all():
+        raise SimulationError(f"x0 is not finite: {x}")
+    step = rk4_step_function(system)
+    stateful = isinstance(controller, StatefulController)
+    z = controller.initial_state() if stateful else None
+
+    t_grid = np.arange(n_steps + 1) * dt
+    xs = np.empty((n_steps + 1, n))
+    us = np.empty((n_steps, q))
+    u_noms = np.empty((n_steps, q))
+    statuses = np.empty(n_steps, dtype=object)
+    infos: list[dict[str, Any]] = []
+    xs[0] = x
+    every = max(1, n_steps // 100)
+    wall = time.perf_counter()
+    for k in range(n_steps):
+        t = float(t_grid[k])
+        raw = controller.output(t, x, z) if stateful else controller(t, x)
+        u_nom = _checked_input(raw, q, "controller output", k, t)
+        if safety_filter is None:
+            result = FilterResult(u_nom, QPStatus.NOT_ACTIVE, {})
+        else:
+            result = safety_filter.solve(t, x, u_nom)
+        if policy is OnInfeasible.RAISE and result.status is QPStatus.INFEASIBLE:
+            raise InfeasibleQPError(
+                f"QP certified infeasible at step {k} (t={t:.6g} s): "
+                f"{result.info.get('solver_reason', '')}"
+            )
+        u = _checked_input(result.u, q, "filtered input", k, t)
+        if stateful:
+            z = controller.update(t, x, z, dt)
+        x = np.asarray(step(x, u, dt), dtype=float).reshape(-1)
+        if not np.isfinite(x).all():
+            raise SimulationError(
+                f"state became non-finite at step {k} (t={t + dt:.6g} s): x={x}, u={u}"
+            )
+        xs[k + 1], us[k], u_noms[k], statuses[k] = x, u, u_nom, result.status
+        infos.append(result.info)
+        if progress is not None and (k % every == 0 or k == n_steps - 1):
+            progress(k + 1, n_steps)
+    wall = time.perf_counter() - wall
+
+    meta = run_metadata(system, safety_filter, controller, x0=xs[0], dt=dt, duration=duration)
+    meta["wall_s"] = wall
+    return Trajectory(t_grid, xs, us, u_noms, statuses, stack_info(infos), meta)
+
+
+def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarray:
+    u = as_vector(value, q, what)
+    if not np.isfinite(u).all():
+        raise SimulationError(f"{what} is not finite at step {k} (t={t:.6g} s): {u}")
+    return u
+
+
+def stack_info(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Per-step dicts -> dict of arrays; keys missing at some step are filled with NaN."""
+    keys: dict[str, None] = {}
+    for info in infos:
+        keys.update(dict.fromkeys(info))
+    out: dict[str, np.ndarray] = {}
+    for key in keys:
+        values = [info.get(key) for info in infos]
+        sample = next(v for v in values if v is not None)
+        if isinstance(sample, str):
+            out[key] = np.array(["" if v is None else v for v in values], dtype=str)
+            continue
+        if isinstance(sample, (bool, np.bool_)):
+            out[key] = np.array([bool(v) for v in values], dtype=bool)
+            continue
+        shape = np.shape(sample)
+        filler = np.full(shape, np.nan)
+        out[key] = np.array([filler if v is None else np.asarray(v, dtype=float) for v in values])
+    return out
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in ("hocbf", "casadi", "daqp", "numpy", "scipy"):
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def run_metadata(system: Any, safety_filter: Any, controller: Any, **params: Any) -> dict:
+    return {
+        "system": getattr(system, "name", repr(system)),
+        "filter": repr(safety_filter),
+        "controller": repr(controller),
+        **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in params.items()},
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "versions": package_versions(),
+    }

@@ -1,0 +1,76 @@
+"""Energy barrier: the identity of eq. (52) on a random Euler-Lagrange system, and (54)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hocbf import HOCBF, EnergyBarrier, EulerLagrangeSystem, InputBounds, Linear
+from hocbf.core.feasibility import FeasibilityForm
+
+RNG = np.random.default_rng(7)
+W = RNG.standard_normal((3, 3, 3))
+
+
+def random_mass(q):
+    # M(q) = A(q) A(q)^T + I with trigonometric entries: symmetric positive definite
+    A = ca.SX.zeros(3, 3)
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = sum(W[i, j, k] * ca.sin(q[k] + i - j) for k in range(3))
+    return ca.mtimes(A, A.T) + ca.SX.eye(3)
+
+
+SYSTEM = EulerLagrangeSystem(random_mass, None, 3, "random_el")
+POSITION = HOCBF(SYSTEM, lambda x: ca.sin(x[0]) + x[1] * x[2] - 0.3, [Linear(2.0), Linear(1.0)])
+ENERGY = EnergyBarrier(POSITION, alpha_e=1.7)
+
+
+def Lie_terms(barrier, x):
+    sys = barrier.system
+    fn = ca.Function("t", [sys.x], [sys.lie_f(barrier.b_expr), sys.lie_g(barrier.b_expr)])
+    Lf, Lg = fn(x)
+    return float(Lf), np.asarray(Lg).reshape(-1)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_energy_lie_derivatives_reduce_to_eq52(seed):
+    x = np.random.default_rng(seed).uniform(-2, 2, 6)
+    Lf_bD, Lg_bD = Lie_terms(ENERGY.energy, x)
+    Lf_b, _ = Lie_terms(POSITION, x)
+    assert Lf_bD == pytest.approx(1.7 * Lf_b, rel=1e-9, abs=1e-9)
+    np.testing.assert_allclose(Lg_bD, -x[3:], atol=1e-9)
+
+
+def test_energy_barrier_value_matches_definition():
+    x = np.array([0.3, -0.4, 0.9, 1.0, -2.0, 0.5])
+    qd, M = x[3:], SYSTEM.mass(x[:3])
+    assert ENERGY.value(x) == pytest.approx(-0.5 * qd @ M @ qd + 1.7 * POSITION.value(x))
+    assert ENERGY.energy.relative_degree == 1
+
+
+def b_F_of(barrier, x, lo, hi):
+    import hocbf
+
+    flt = hocbf.FeasibilityGuaranteedFilter(SYSTEM, barrier, InputBounds(lo, hi))
+    return flt.b_F(0.0, x)
+
+
+@pytest.mark.parametrize("form, sign", [(FeasibilityForm.EQ18, -1), (FeasibilityForm.EQ54, 1)])
+def test_feasibility_forms_match_eq54_and_eq18(form, sign):
+    x = np.array([0.3, -0.4, 0.9, 1.0, -2.0, 0.5])
+    lo, hi = -np.array([5.0, 4.0, 3.0]), np.array([5.0, 4.0, 3.0])
+    barrier = EnergyBarrier(POSITION, 1.7, Linear(1.0), form)
+    Lf_b, _ = Lie_terms(POSITION, x)
+    qd = x[3:]
+    # eq. (54): alpha_e L_f b + alpha(b_D) + sum min(qd_i u_min_i, qd_i u_max_i); (18) flips
+    expected = 1.7 * Lf_b + ENERGY.value(x) - sign * -np.minimum(qd * lo, qd * hi).sum()
+    assert b_F_of(barrier, x, lo, hi) == pytest.approx(expected, rel=1e-9)
+
+
+def test_energy_barrier_needs_euler_lagrange_system():
+    from hocbf.models import disc_obstacle, double_integrator
+
+    di = double_integrator(2)
+    bar = HOCBF(di, disc_obstacle((0, 0), 1.0), [Linear(1.0), Linear(1.0)])
+    with pytest.raises(TypeError, match="EulerLagrangeSystem"):
+        EnergyBarrier(bar, 1.0)

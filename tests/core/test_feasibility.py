@@ -1,0 +1,85 @@
+"""b_F (eq. 18) against a hand-derived closed form and finite differences."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hocbf import HOCBF, FeasibilityGuaranteedFilter, InputBounds, Linear
+from hocbf.core.feasibility import FeasibilityForm
+from hocbf.models import disc_obstacle, double_integrator
+
+K1, K2, U, CENTER, R = 3.0, 2.0, 1.5, np.array([0.4, -0.2]), 0.5
+SYSTEM = double_integrator(2)
+BARRIER = HOCBF(SYSTEM, disc_obstacle(CENTER, R), [Linear(K1), Linear(K2)])
+FILTER = FeasibilityGuaranteedFilter(SYSTEM, BARRIER, InputBounds([-U, -U], [U, U]))
+
+# away from the kinks d_i = 0 of the box term
+away = st.floats(0.05, 2.0) | st.floats(-2.0, -0.05)
+states = st.tuples(away, away, st.floats(-2, 2), st.floats(-2, 2)).map(np.array)
+
+
+def closed_form(x):
+    """b_F, L_f b_F, L_g b_F for the disc on a double integrator with |u_i| <= U."""
+    d, v = x[:2] - CENTER, x[2:]
+    b = d @ d - R**2
+    b_F = 2 * v @ v + 2 * (K1 + K2) * d @ v + K1 * K2 * b + 2 * U * np.abs(d).sum()
+    Lf = 2 * (K1 + K2) * v @ v + 2 * K1 * K2 * d @ v + 2 * U * np.sign(d) @ v
+    Lg = 4 * v + 2 * (K1 + K2) * d
+    return b_F, Lf, Lg
+
+
+def terms(x):
+    lo, hi = FILTER.bounds.at(0.0)
+    out = FILTER._terms(x, np.ones(2), lo, hi, np.zeros(2), np.zeros(2))
+    return float(out[2]), float(out[3]), np.asarray(out[4]).reshape(-1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=states)
+def test_b_F_and_its_lie_derivatives_match_closed_form(x):
+    b_F, Lf, Lg = terms(x)
+    want = closed_form(x)
+    assert b_F == pytest.approx(want[0], rel=1e-10, abs=1e-10)
+    assert Lf == pytest.approx(want[1], rel=1e-10, abs=1e-10)
+    np.testing.assert_allclose(Lg, want[2], rtol=1e-10, atol=1e-10)
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=states, u=st.tuples(st.floats(-2, 2), st.floats(-2, 2)).map(np.array))
+def test_total_derivative_matches_finite_difference(x, u):
+    b_F, Lf, Lg = terms(x)
+    xdot = SYSTEM.dynamics(x, u)
+    h = 1e-6
+    fd = (FILTER.b_F(0.0, x + h * xdot) - FILTER.b_F(0.0, x - h * xdot)) / (2 * h)
+    assert Lf + Lg @ u == pytest.approx(fd, rel=1e-6, abs=1e-6)
+
+
+def test_b_F_is_the_best_the_box_can_do_minus_c():
+    x = np.array([1.0, 0.5, -0.3, 0.7])
+    a, c = BARRIER.constraint(x)
+    corners = [np.array([sx * U, sy * U]) for sx in (-1, 1) for sy in (-1, 1)]
+    assert FILTER.b_F(0.0, x) == pytest.approx(max(a @ u for u in corners) - c, abs=1e-12)
+
+
+def test_eq54_form_flips_the_box_term():
+    flt = FeasibilityGuaranteedFilter(
+        SYSTEM, BARRIER, InputBounds([-U, -U], [U, U]), form=FeasibilityForm.EQ54
+    )
+    x = np.array([1.0, 0.5, -0.3, 0.7])
+    a, c = BARRIER.constraint(x)
+    assert flt.b_F(0.0, x) == pytest.approx(-c - U * np.abs(a).sum(), abs=1e-12)
+
+
+def test_time_varying_bound_rate_enters_the_drift():
+    # u_max = 1 + t, u_min = -(1 + t): d_t b_F = sum_i |a_i| * 1
+    bounds = InputBounds.time_varying(
+        lambda t: ([-1 - t] * 2, [1 + t] * 2), lambda t: ([-1.0] * 2, [1.0] * 2)
+    )
+    flt = FeasibilityGuaranteedFilter(SYSTEM, BARRIER, bounds)
+    x = np.array([1.0, 0.5, -0.3, 0.7])
+    lo, hi = bounds.at(0.5)
+    a, _ = BARRIER.constraint(x)
+    with_rate = flt._terms(x, np.ones(2), lo, hi, *bounds.rate(0.5))[3]
+    without = flt._terms(x, np.ones(2), lo, hi, np.zeros(2), np.zeros(2))[3]
+    assert float(with_rate) - float(without) == pytest.approx(np.abs(a).sum(), abs=1e-12)
