@@ -108,6 +108,11 @@ class HOCBF:
         return np.asarray(a, dtype=float).reshape(-1), float(c)
 
     @property
+    def psi_function(self) -> ca.Function:
+        """CasADi Function (x, delta) -> psi (m, 1); ``.map(N)`` evaluates N states at once."""
+        return self._psi_fn
+
+    @property
     def constraint_function(self) -> ca.Function:
         """CasADi Function (x, delta) -> (a (q, 1), c): for compiled pipelines."""
         return self._constraint_fn

@@ -83,6 +83,9 @@ def simulate(
             infeasible QP.
         progress: optional callback (step, n_steps), called every 1 % of the run.
 
+    The returned trajectory's ``info`` holds the filter's per-step diagnostics and
+    ``"solve_s"``, the wall time of each ``safety_filter.solve`` call [s] (NaN unfiltered).
+
     Raises:
         SimulationError: the state or an input became NaN/inf (the step is named).
     """
@@ -105,6 +108,7 @@ def simulate(
     us = np.empty((n_steps, q))
     u_noms = np.empty((n_steps, q))
     statuses = np.empty(n_steps, dtype=object)
+    solve_s = np.full(n_steps, np.nan)  # wall time of each filter call [s]
     infos: list[dict[str, Any]] = []
     xs[0] = x
     every = max(1, n_steps // 100)
@@ -116,7 +120,9 @@ def simulate(
         if safety_filter is None:
             result = FilterResult(u_nom, QPStatus.NOT_ACTIVE, {})
         else:
+            started = time.perf_counter()
             result = safety_filter.solve(t, x, u_nom)
+            solve_s[k] = time.perf_counter() - started
         if policy is OnInfeasible.RAISE and result.status is QPStatus.INFEASIBLE:
             raise InfeasibleQPError(
                 f"QP certified infeasible at step {k} (t={t:.6g} s): "
@@ -138,7 +144,9 @@ def simulate(
 
     meta = run_metadata(system, safety_filter, controller, x0=xs[0], dt=dt, duration=duration)
     meta["wall_s"] = wall
-    return Trajectory(t_grid, xs, us, u_noms, statuses, stack_info(infos), meta)
+    info = stack_info(infos)
+    info["solve_s"] = solve_s
+    return Trajectory(t_grid, xs, us, u_noms, statuses, info, meta)
 
 
 def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarray:

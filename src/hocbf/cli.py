@@ -1,0 +1,52 @@
+"""The ``hocbf`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from hocbf.reproduce import reproduce
+
+    try:
+        reproduce(args.out, args.only)
+    except ValueError as err:
+        print(f"hocbf reproduce: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from hocbf import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="hocbf",
+        description="Safety filters with high-order control barrier functions.",
+    )
+    parser.add_argument("--version", action="version", version=f"hocbf {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    rep = sub.add_parser(
+        "reproduce",
+        help="run the seed paper's experiments; write figures, summary.json and summary.md",
+    )
+    rep.add_argument("--out", type=Path, default=Path("reproduce-out"), help="output folder")
+    rep.add_argument(
+        "--only",
+        action="append",
+        metavar="NAME",
+        help="run only this scenario (repeatable); default: all",
+    )
+    rep.set_defaults(func=_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,67 @@
+"""Joint-space PID with an explicit integrator state, saturated to the input box."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from hocbf.core.bounds import InputBounds
+
+Reference = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+class PID:
+    """u = sat_U(Kp e + Ki z + Kd e'),  e = q_d(t) - q,  e' = qd_d(t) - qd,  z' = e.
+
+    The state is x = [q, qd] (2 n,). The integrator z is the controller's explicit state,
+    owned by ``hocbf.simulate`` (a :class:`hocbf.StatefulController`). Anti-windup by
+    conditional integration: z_j does not grow while joint j is saturated in the direction
+    of its error. Saturation keeps u_nom inside U, as Theorem 3 assumes.
+
+    Args:
+        reference: t -> (q_d, qd_d), e.g. :class:`QuinticReference`.
+        kp, ki, kd: per-joint gains (N m/rad, N m/(rad s), N m s/rad).
+        bounds: the input box used for saturation.
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        kp: Sequence[float],
+        ki: Sequence[float],
+        kd: Sequence[float],
+        bounds: InputBounds,
+    ) -> None:
+        self.reference = reference
+        self.kp, self.ki, self.kd = (np.asarray(k, dtype=float) for k in (kp, ki, kd))
+        n = self.kp.shape[0]
+        for name, k in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
+            if k.shape != (n,) or not np.all(np.isfinite(k)) or np.any(k < 0):
+                raise ValueError(f"{name} must hold {n} finite gains >= 0, got {k}")
+        if bounds.size != n:
+            raise ValueError(f"bounds have {bounds.size} entries, the PID has {n} joints")
+        self.n = n
+        self.bounds = bounds
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(self.n)
+
+    def _unsaturated(self, t: float, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q_d, qd_d = self.reference(t)
+        e = q_d - x[: self.n]
+        return self.kp * e + self.ki * z + self.kd * (qd_d - x[self.n :]), e
+
+    def output(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        raw, _ = self._unsaturated(t, x, z)
+        lo, hi = self.bounds.at(t)
+        return np.clip(raw, lo, hi)
+
+    def update(self, t: float, x: np.ndarray, z: np.ndarray, dt: float) -> np.ndarray:
+        raw, e = self._unsaturated(t, x, z)
+        lo, hi = self.bounds.at(t)
+        winding = ((raw > hi) & (e > 0)) | ((raw < lo) & (e < 0))
+        return z + np.where(winding, 0.0, e) * dt
+
+    def __repr__(self) -> str:
+        return f"PID(kp={self.kp.tolist()}, ki={self.ki.tolist()}, kd={self.kd.tolist()})"

@@ -1,0 +1,41 @@
+"""A smooth point-to-point joint reference (quintic time scaling)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class QuinticReference:
+    """q_d(t) = q_start + (q_goal - q_start) s(t / duration), s(r) = 10 r^3 - 15 r^4 + 6 r^5.
+
+    s has zero velocity and acceleration at both ends, so the reference starts and stops
+    at rest; after ``duration`` it holds q_goal. Angles in rad, time in s.
+    """
+
+    q_start: tuple[float, ...]
+    q_goal: tuple[float, ...]
+    duration: float
+
+    def __post_init__(self) -> None:
+        if len(self.q_start) != len(self.q_goal):
+            raise ValueError(
+                f"q_start and q_goal must have equal length, got {len(self.q_start)} "
+                f"and {len(self.q_goal)}"
+            )
+        if not self.duration > 0:
+            raise ValueError(f"duration must be > 0 [s], got {self.duration!r}")
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q_d, qd_d) at time t [s], each (n,)."""
+        r = min(max(t / self.duration, 0.0), 1.0)
+        s = r**3 * (10 - 15 * r + 6 * r**2)
+        ds = 30 * r**2 * (1 - r) ** 2 / self.duration
+        q0, q1 = np.asarray(self.q_start), np.asarray(self.q_goal)
+        return q0 + (q1 - q0) * s, (q1 - q0) * ds
+
+    def path(self, t: np.ndarray) -> np.ndarray:
+        """q_d at every time in t, shape (len(t), n)."""
+        return np.array([self(float(ti))[0] for ti in t])

@@ -1,0 +1,49 @@
+"""Summary numbers of one run, as written to summary.json (API.md names)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hocbf.sim.trajectory import Trajectory
+
+
+def run_metrics(
+    traj: Trajectory,
+    b_between: np.ndarray,
+    psi1: np.ndarray,
+    q_ref: np.ndarray,
+    infeasible: np.ndarray,
+) -> dict[str, Any]:
+    """Metrics of a run.
+
+    Args:
+        traj: the run.
+        b_between: (K, n_obs) b_i at the samples and between them (Hermite points).
+        psi1: (N + 1, n_obs) psi_1^i at the samples.
+        q_ref: (N + 1, 3) reference joint angles at the samples.
+        infeasible: (N,) certified-infeasible steps.
+    """
+    info = traj.info
+    k_F = info.get("k_F")
+    k_F = k_F[np.isfinite(k_F)] if k_F is not None else np.array([])
+    remark2 = info.get("remark2")
+    fallback = info.get("fallback")
+    solve_s = info.get("solve_s", np.array([np.nan]))
+    finite_solve = solve_s[np.isfinite(solve_s)]
+    err = traj.x[:, :3] - q_ref
+    return {
+        "min_b": b_between.min(axis=0).tolist(),
+        "min_psi1": psi1.min(axis=0).tolist(),
+        "infeasible_qps": int(infeasible.sum()),
+        "fallback_steps": int(np.sum(fallback == 1)) if fallback is not None else 0,
+        "remark2_steps": int(np.sum(remark2 == 1)) if remark2 is not None else 0,
+        "k_F_min": float(k_F.min()) if k_F.size else None,
+        "k_F_max": float(k_F.max()) if k_F.size else None,
+        "max_abs_u": float(np.abs(traj.u).max()),
+        "rms_tracking_error": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
+        "wall_s": float(traj.metadata.get("wall_s", np.nan)),
+        "step_us_median": float(np.median(finite_solve) * 1e6) if finite_solve.size else None,
+        "n_steps": traj.n_steps,
+    }

@@ -1,0 +1,1 @@
+"""Measurements of the paper's claims over many states (not single trajectories)."""
