@@ -29,6 +29,10 @@ class SolverNotInstalledError(HocbfError, ImportError):
     """An optional QP backend was requested but its package is not installed."""
 
 
+class PlotError(HocbfError, ValueError):
+    """Arguments to a plotting function are inconsistent (no runs, wrong number of axes)."""
+
+
 class SimulationError(HocbfError, RuntimeError):
     """A simulation could not continue (non-finite state, bad controller output)."""
 

@@ -19,7 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
-from hocbf.errors import HocbfError
+from hocbf.errors import PlotError
 
 DPI = 120
 INFEASIBLE_COLOR = "#d62728"
@@ -29,10 +29,6 @@ JOINT_COLORS = ("#1f77b4", "#2ca02c", "#9467bd")
 OBSTACLE_LINESTYLES: tuple[Any, ...] = ("-", "--", ":", "-.")
 CASE_COLORS = ("#0072B2", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#8c564b")
 _FALLBACK_COLORS = ("#17becf", "#bcbd22", "#8c564b", "#e377c2", "#7f7f7f", "#1f3b73")
-
-
-class PlotError(HocbfError, ValueError):
-    """Arguments to a plotting function are inconsistent (no runs, wrong number of axes)."""
 
 
 @dataclass(frozen=True)
