@@ -108,7 +108,8 @@ class FeasibilityGuaranteedFilter:
         lo, hi = self.bounds.at(t)
         dlo, dhi = self.bounds.rate(t)
         delta, fired = self._ones, False
-        if float(self._b_F(x, delta, lo, hi)) <= self.b_F_tol:
+        terms = self._terms(x, delta, lo, hi, dlo, dhi)
+        if float(terms[2]) <= self.b_F_tol:  # terms[2] is b_F: Theorem 1 needs b_F > 0
             fired = True
             delta = remark2_delta(
                 lambda d: float(self._b_F(x, d, lo, hi)),
@@ -116,9 +117,8 @@ class FeasibilityGuaranteedFilter:
                 x,
                 self.b_F_tol,
             )
-        a, c, b_F, drift, Lg_b_F, psi, b = (
-            np.asarray(v, dtype=float).reshape(-1) for v in self._terms(x, delta, lo, hi, dlo, dhi)
-        )
+            terms = self._terms(x, delta, lo, hi, dlo, dhi)
+        a, c, b_F, drift, Lg_b_F, psi, b = (np.asarray(v, dtype=float).reshape(-1) for v in terms)
         b_F, drift, c0 = float(b_F[0]), float(drift[0]), float(c[0])
         if b_F > 0:
             gain = adaptive_k_F(self.k_F0, float(self.alpha_F(b_F)), drift, Lg_b_F, a, -c0, lo, hi)
