@@ -52,7 +52,6 @@ def test_inside_one_set_solves_that_barriers_qp():
 
 def test_overlap_is_detected_and_reported():
     flt = Type2Filter(FILTERS, activation=[0.5, 0.5])
-    x = np.array([1.3, 0.0, 0.0, 0.0])  # b_0 = b_1 = 0.09 - 0.09 = 0 ... both edges
     x = np.array([1.3, 0.1, 0.0, 0.0])  # b_0 = b_1 = 0.1 - 0.09 = 0.01: in both A_i
     res = flt.solve(0.0, x, [0.0, 0.0])
     assert res.status is QPStatus.OVERLAP

@@ -4,17 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from hocbf.plotting.style import (
     CASE_COLORS,
-    checked_axes,
     mark_steps,
     method_style,
-    root_figure,
+    stacked_pair,
 )
 from hocbf.scenarios.run_result import RunResult
 
@@ -53,12 +51,7 @@ def plot_gain(run: RunResult, axes: Sequence[Axes] | None = None) -> Figure:
         The Figure. Lines carry ``gid`` ``"k_F"`` / ``"b_F"`` (``"k_F:<i>"`` per active
         obstacle i, 1-based, for a Type-2 run); the Remark 2 tick line ``"remark2"``.
     """
-    if axes is None:
-        fig, grid = plt.subplots(2, 1, figsize=(8.0, 5.0), layout="constrained", sharex=True)
-        ax_k, ax_b = grid
-    else:
-        ax_k, ax_b = checked_axes(axes, 2, "plot_gain")
-        fig = root_figure(ax_k)
+    fig, ax_k, ax_b = stacked_pair(axes, (8.0, 5.0), "plot_gain")
     traj = run.trajectory
     n = traj.n_steps
     t = np.asarray(traj.t, dtype=float)

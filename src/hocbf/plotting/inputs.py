@@ -4,18 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from hocbf.plotting.style import (
     JOINT_COLORS,
-    checked_axes,
     figure_and_axes,
     mark_steps,
     method_style,
-    root_figure,
+    stacked_pair,
     step_values,
 )
 from hocbf.scenarios.run_result import RunResult
@@ -135,12 +133,7 @@ def plot_inputs_comparison(
     Returns:
         The Figure, its two axes laid out as in :func:`plot_inputs`.
     """
-    if axes is None:
-        fig, grid = plt.subplots(2, 1, figsize=(9.0, 6.4), layout="constrained", sharex=True)
-        ax_a, ax_b = grid
-    else:
-        ax_a, ax_b = checked_axes(axes, 2, "plot_inputs_comparison")
-        fig = root_figure(ax_a)
+    fig, ax_a, ax_b = stacked_pair(axes, (9.0, 6.4), "plot_inputs_comparison")
     for ax, run, tag in ((ax_a, proposed, "(a)"), (ax_b, baseline, "(b)")):
         plot_inputs(run, ax=ax, title=f"{tag} {method_style(run.method).label}")
     lo = min(ax_a.get_ylim()[0], ax_b.get_ylim()[0])

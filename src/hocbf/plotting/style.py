@@ -77,6 +77,17 @@ def figure_and_axes(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figu
     return fig, new
 
 
+def stacked_pair(
+    axes: Sequence[Axes] | np.ndarray | None, figsize: tuple[float, float], what: str
+) -> tuple[Figure, Axes, Axes]:
+    """Two vertically stacked axes sharing x: the caller's (checked) or a new figure's."""
+    if axes is None:
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=figsize, layout="constrained", sharex=True)
+        return fig, top, bottom
+    top, bottom = checked_axes(axes, 2, what)
+    return root_figure(top), top, bottom
+
+
 def root_figure(ax: Axes) -> Figure:
     """The top-level Figure holding ``ax`` (also when ``ax`` sits in a SubFigure)."""
     return ax.figure.figure  # type: ignore[union-attr,return-value]
