@@ -14,9 +14,11 @@ SYSTEM = double_integrator(2)
 BARRIER = HOCBF(SYSTEM, disc_obstacle(CENTER, R), [Linear(K1), Linear(K2)])
 FILTER = FeasibilityGuaranteedFilter(SYSTEM, BARRIER, InputBounds([-U, -U], [U, U]))
 
-# away from the kinks d_i = 0 of the box term
+# away from the kinks d_i = p_i - center_i = 0 of the box term
 away = st.floats(0.05, 2.0) | st.floats(-2.0, -0.05)
-states = st.tuples(away, away, st.floats(-2, 2), st.floats(-2, 2)).map(np.array)
+states = st.tuples(away, away, st.floats(-2, 2), st.floats(-2, 2)).map(
+    lambda s: np.array([s[0] + CENTER[0], s[1] + CENTER[1], s[2], s[3]])
+)
 
 
 def closed_form(x):
