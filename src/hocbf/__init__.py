@@ -23,6 +23,8 @@ from hocbf.errors import (
     SimulationError,
     SolverNotInstalledError,
 )
+from hocbf.filters.base import SafetyFilter
+from hocbf.filters.clf import CLF
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 from hocbf.filters.hocbf_filter import HOCBFFilter
 from hocbf.filters.optimal_decay_filter import OptimalDecayFilter
@@ -39,6 +41,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "QP",
+    "CLF",
     "BoundsError",
     "CompilableController",
     "ControlAffineSystem",
@@ -63,6 +66,7 @@ __all__ = [
     "QPStatus",
     "RelativeDegreeError",
     "SimulationError",
+    "SafetyFilter",
     "SlackHOCBFFilter",
     "SolverNotInstalledError",
     "StatefulController",

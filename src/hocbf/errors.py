@@ -69,3 +69,11 @@ class StudyDatabaseError(HocbfError, ValueError):
 
 class BackendNotInstalledError(HocbfError, ImportError):
     """An optional execution backend (Ray) was requested but its package is not installed."""
+
+
+class NonFiniteInputError(HocbfError, ValueError):
+    """A filter was given a NaN or infinite state, nominal input or parameter."""
+
+
+class ReadOnlySettingError(HocbfError, AttributeError):
+    """A filter setting that is fixed at construction was assigned to (build a new filter)."""

@@ -1,5 +1,6 @@
 """b_F (eq. 18) against a hand-derived closed form and finite differences."""
 
+import casadi as ca
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -31,10 +32,22 @@ def closed_form(x):
     return b_F, Lf, Lg
 
 
+def feasibility_terms(flt):
+    """(t, x, p, delta, lower, upper, rates) -> (b_F, L_f b_F + d_t b_F, L_g b_F)."""
+    feas = flt.feasibility
+    src = feas.source
+    drift = feas.Lf_b_F_expr + feas.dt_b_F_expr
+    return ca.Function("terms", [src.t, src.system.x, src.p, src.delta, *feas.bound_symbols],
+                       [feas.b_F_expr, drift, feas.Lg_b_F_expr])
+
+
+TERMS = feasibility_terms(FILTER)
+
+
 def terms(x):
     lo, hi = FILTER.bounds.at(0.0)
-    out = FILTER._terms(x, np.ones(2), lo, hi, np.zeros(2), np.zeros(2))
-    return float(out[2]), float(out[3]), np.asarray(out[4]).reshape(-1)
+    out = TERMS(0.0, x, np.zeros(0), np.ones(2), lo, hi, np.zeros(2), np.zeros(2))
+    return float(out[0]), float(out[1]), np.asarray(out[2]).reshape(-1)
 
 
 @settings(max_examples=60, deadline=None)
@@ -82,6 +95,7 @@ def test_time_varying_bound_rate_enters_the_drift():
     x = np.array([1.0, 0.5, -0.3, 0.7])
     lo, hi = bounds.at(0.5)
     a, _ = BARRIER.constraint(x)
-    with_rate = flt._terms(x, np.ones(2), lo, hi, *bounds.rate(0.5))[3]
-    without = flt._terms(x, np.ones(2), lo, hi, np.zeros(2), np.zeros(2))[3]
+    fn = feasibility_terms(flt)
+    with_rate = fn(0.5, x, np.zeros(0), np.ones(2), lo, hi, *bounds.rate(0.5))[1]
+    without = fn(0.5, x, np.zeros(0), np.ones(2), lo, hi, np.zeros(2), np.zeros(2))[1]
     assert float(with_rate) - float(without) == pytest.approx(np.abs(a).sum(), abs=1e-12)

@@ -1,11 +1,13 @@
-"""The symbolic k_F of QP (22) used by the compiled path against the numeric closed form."""
+"""The symbolic k_F of QP (22) against the NumPy oracle of the closed form."""
 
 import casadi as ca
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hocbf.filters.adaptive_gain import RULES, adaptive_k_F, adaptive_k_F_expr
+from oracles import adaptive_k_F
+
+from hocbf.filters.adaptive_gain import RULES, adaptive_k_F_expr
 
 entry = st.floats(-3, 3).map(lambda v: 0.0 if abs(v) < 1e-3 else v)
 vec3 = st.lists(entry, min_size=3, max_size=3).map(np.array)

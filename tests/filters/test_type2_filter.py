@@ -56,12 +56,12 @@ def test_overlap_is_detected_and_reported():
     res = flt.solve(0.0, x, [0.0, 0.0])
     assert res.status is QPStatus.OVERLAP
     np.testing.assert_array_equal(res.info["active_mask"], [True, True])
-    assert res.info["qp_status"] in {"OPTIMAL", "INFEASIBLE", "FAILED"}
+    assert res.info["qp_status"] in {QPStatus.OPTIMAL, QPStatus.INFEASIBLE, QPStatus.FAILED}
     assert np.all(np.abs(res.u) <= 2.0)
 
 
 def test_state_dependent_activation_edge():
-    speed = lambda x: 0.5 * float(x[2:] @ x[2:])  # noqa: E731  kinetic energy per unit mass
+    speed = lambda x: 0.5 * (x[2] ** 2 + x[3] ** 2)  # noqa: E731  kinetic energy per unit mass
     flt = Type2Filter(FILTERS, activation=[speed, speed])
     near = np.array([0.6, 0.0, 0.0, 0.0])  # b_0 = 0.07 > 0 = a_0 at rest: not active
     assert flt.solve(0.0, near, [0.0, 0.0]).status is QPStatus.NOT_ACTIVE

@@ -8,7 +8,7 @@ import hocbf
 from hocbf import NotCompilableError, QPStatus, rollout, rollout_batch, simulate
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
 from hocbf.scenarios.registry import get_scenario
-from hocbf.sim.compiled_filter import symbolic_activation
+from hocbf.filters.type2_filter import symbolic_activation
 
 STATE_TOL = 1e-8
 
@@ -64,7 +64,7 @@ def test_compiled_steps_say_how_they_were_verified(case1):
     fast, _ = case1
     assert fast.metadata["rollout"]["python_steps"] == 0
     assert fast.info["residual"].max() <= hocbf.qp.PRIMAL_TOL
-    assert set(fast.info["solver_reason"]) == {hocbf.sim.compiled_filter.COMPILED_REASON}
+    assert set(fast.info["solver_reason"]) == {hocbf.sim.rollout.COMPILED_REASON}
 
 
 def test_stress_run_reports_the_same_certified_infeasible_steps():
@@ -76,7 +76,7 @@ def test_stress_run_reports_the_same_certified_infeasible_steps():
     meta = fast.metadata["rollout"]
     reasons = meta["python_reasons"]
     # every other step ran compiled, apart from the Python runs after an immediate failure
-    assert reasons["remark2"] == reasons["non_finite"] == 0
+    assert reasons["non_finite_qp"] == reasons["non_finite"] == 0
     assert len(infeasible) <= meta["python_steps"] <= len(infeasible) + reasons["after_python"]
     np.testing.assert_array_equal(fast.info["fallback"], slow.info["fallback"])
 
@@ -298,15 +298,12 @@ def test_fixed_gain_feasibility_filter_matches_simulate_and_names_its_rule():
     assert list(fast.info["k_F_rule"]) == list(slow.info["k_F_rule"])
 
 
-@pytest.mark.parametrize("method", ["slack", "optimal_decay"])
-def test_baseline_filters_without_a_compiled_form_are_refused(method):
-    sc = get_scenario("case1")
-    with pytest.raises(NotCompilableError):
-        rollout(
-            sc.arm.system,
-            sc.controller(),
-            sc.safety_filter(method),
-            x0=sc.x0,
-            dt=sc.dt,
-            duration=0.01,
-        )
+@pytest.mark.parametrize("method", ["slack", "optimal_decay", "proposed_eq54"])
+def test_baselines_and_remark2_runs_are_compiled_and_match_simulate(method):
+    fast, slow = both("case1", method, duration=1.0)
+    assert_same_run(fast, slow)
+    reasons = fast.metadata["rollout"]["python_reasons"]
+    assert reasons["unverified_qp"] == reasons["non_finite_qp"] == 0  # no step left to Python
+    for key in ("slack", "omega", "remark2", "k_F"):
+        if key in slow.info:
+            np.testing.assert_allclose(fast.info[key], slow.info[key], rtol=1e-7, atol=1e-9)

@@ -65,3 +65,30 @@ class Power:
 
 
 ClassK = Linear | Power
+
+
+_GRID = np.linspace(-10.0, 10.0, 41)
+
+
+def check_class_k(alpha: Any, name: str) -> Any:
+    """``alpha`` if it is an extended class-K function at sample points, else an error.
+
+    Checked: callable on numbers and on a CasADi SX symbol (giving SX), alpha(0) = 0,
+    finite and strictly increasing on 41 points in [-10, 10].
+    """
+    if not callable(alpha):
+        raise TypeError(f"{name} must be a class-K function (e.g. hocbf.Linear(1.0)), got {alpha!r}")
+    try:
+        values = np.array([float(alpha(s)) for s in _GRID])
+        sym = alpha(ca.SX.sym("s"))
+    except Exception as err:  # a user callable: any failure means it is not usable here
+        raise TypeError(
+            f"{name} must accept numbers and CasADi SX symbols, and {alpha!r} failed: {err}"
+        ) from err
+    if not isinstance(sym, (ca.SX, float, int)):
+        raise TypeError(f"{name} must give a CasADi SX expression for an SX argument")
+    if not np.isfinite(values).all() or float(alpha(0.0)) != 0.0:
+        raise ValueError(f"{name} must be finite with alpha(0) = 0, got {alpha!r}")
+    if not np.all(np.diff(values) > 0):
+        raise ValueError(f"{name} must be strictly increasing (class K), got {alpha!r}")
+    return alpha

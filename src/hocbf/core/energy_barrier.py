@@ -49,13 +49,21 @@ class EnergyBarrier:
         self.alpha_e = alpha_e
         self.alpha = alpha if alpha is not None else Linear(1.0)
         qd, M = system.qd, system.M_expr
-        b_expr = barrier.b_expr
         kinetic = 0.5 * ca.mtimes([qd.T, M, qd])
+        tv, n_p = barrier.time_varying, barrier.n_params
+
+        def h(*args: ca.SX) -> ca.SX:  # b_D in the energy barrier's own t, x, p symbols
+            t = args[0] if tv else 0.0
+            p = args[-1] if n_p else ca.SX(0, 1)
+            return -kinetic + alpha_e * barrier.value_function(t, system.x, p)
+
         self.energy = HOCBF(
             system,
-            lambda x: -kinetic + alpha_e * b_expr,
+            h,
             [self.alpha],
             name=f"{barrier.name}_energy",
+            n_params=n_p,
+            time_varying=tv,
         )
         self.feasibility = FeasibilityConstraint(self.energy, form)
         self.name = barrier.name

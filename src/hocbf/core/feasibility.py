@@ -60,7 +60,7 @@ class FeasibilityConstraint:
             reach_rate += a[i] * ca.if_else(upper_branch, self.upper_rate[i], self.lower_rate[i])
         sign = 1.0 if self.form is FeasibilityForm.EQ18 else -1.0
         self.b_F_expr = -source.c_expr + sign * reach
-        self.Lf_b_F_expr = system.lie_f(self.b_F_expr)
+        self.Lf_b_F_expr = source.lie_f(self.b_F_expr)
         self.Lg_b_F_expr = system.lie_g(self.b_F_expr).T
         # d/dt through the bounds: the branch choice is frozen, the bound values move.
         self.dt_b_F_expr = sign * reach_rate

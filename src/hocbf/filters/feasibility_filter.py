@@ -2,37 +2,34 @@
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from hocbf.core.barrier import HOCBF
+from hocbf.core.barrier import HOCBF, function_name
 from hocbf.core.bounds import InputBounds
-from hocbf.core.class_k import Linear, Power
-from hocbf.core.compiled import CompiledFunction, CompileMode
+from hocbf.core.class_k import Linear, Power, check_class_k
+from hocbf.core.compiled import CompileMode
 from hocbf.core.energy_barrier import EnergyBarrier
 from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
+from hocbf.core.options import parse_option
 from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import BoundsError
-from hocbf.filters.adaptive_gain import RULES, adaptive_k_F, adaptive_k_F_expr
-from hocbf.filters.hocbf_filter import (
-    check_bounds,
-    checked_nominal,
-    interpret,
-    optimal_result,
-    write_vector,
-)
-from hocbf.filters.remark2 import remark2_delta
-from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import QP, solve_qp
-from hocbf.qp.fast import PreparedQP
+from hocbf.filters.adaptive_gain import K_F_RULES, adaptive_k_F_expr
+from hocbf.filters.base import SafetyFilter, checked_flag, nonnegative
+from hocbf.filters.remark2 import remark2_delta_expr
+from hocbf.filters.result import OnInfeasible
+from hocbf.filters.step import QPBuilder
+
+FIXED, NOT_APPLICABLE = K_F_RULES.index("fixed"), K_F_RULES.index("theorem1_not_applicable")
 
 
-class FeasibilityGuaranteedFilter:
-    """min ||u - u_nom||^2  s.t.  HOCBF row,  L_f b_F + L_g b_F u + k_F alpha_F(b_F) >= 0,  u in U.
+class FeasibilityGuaranteedFilter(SafetyFilter):
+    """min 1/2 (u - u_nom)' W (u - u_nom)  s.t.  per barrier its HOCBF row and
+    L_f b_F + L_g b_F u + k_F alpha_F(b_F) >= 0,  u in U.
 
     k_F is set at every step by Theorem 1 (QP 22, closed form, k_F >= 0). When
     b_F <= ``b_F_tol`` Theorem 1 does not apply and Remark 2 scales the class-K terms of
@@ -41,143 +38,134 @@ class FeasibilityGuaranteedFilter:
     ``info["k_F_rule"] = "theorem1_not_applicable"``. With ``adapt_k_F=False`` (an
     ablation baseline) k_F = k_F0 at every step and ``info["k_F_rule"] = "fixed"``.
 
+    Several barriers: each has its own HOCBF row, feasibility row, k_F and Remark 2.
+    Theorem 1 covers one barrier: with several, the rows of different barriers can still
+    conflict with each other and the box (the infeasibility rate is measured, not assumed).
+
     Args:
         system: the controlled system.
-        barrier: a :class:`HOCBF` (b_F derived from it by eq. 18) or an
+        barrier: a :class:`HOCBF` (b_F derived from it by eq. 18), an
             :class:`EnergyBarrier` (HOCBF row of its position barrier, b_F from b_D: the
-            paper's QP 55).
+            paper's QP 55), or a sequence of them.
         bounds: the input box; must be finite (b_F measures what the box can do).
-        k_F0: reference gain k_F0 >= 0 of QP (22).
-        alpha_F: class-K function of the feasibility row (eq. 19).
-        solver: QP backend name. on_infeasible: as for :class:`HOCBFFilter`.
-        b_F_tol: Remark 2 fires when b_F <= b_F_tol (units of b_F).
+        k_F0: reference gain k_F0 >= 0 of QP (22); a live setting (``flt.k_F0 = ...``
+            takes effect at the next step on every path).
+        alpha_F: class-K function of the feasibility row (eq. 19); Linear(1) by default.
+        solver, on_infeasible, compile, weight: see :class:`~hocbf.filters.base.SafetyFilter`.
+        b_F_tol: Remark 2 fires when b_F <= b_F_tol (units of b_F), finite.
         form: feasibility form for a plain HOCBF (an EnergyBarrier carries its own).
-        adapt_k_F: True (default) sets k_F by Theorem 1 at every step; False keeps
-            k_F = k_F0 throughout (``info["k_F_rule"] = "fixed"``), Remark 2 unchanged.
-        compile: how the per-step terms are evaluated with the ``"daqp"`` solver:
-            ``"auto"`` (C code when a compiler is found, cached on disk), ``"jit"`` (C or
-            :class:`~hocbf.core.compiled.CompileError`) or ``"vm"`` (CasADi's virtual
-            machine). See :mod:`hocbf.core.compiled`.
+        adapt_k_F: True (default) sets k_F by Theorem 1; False keeps k_F = k_F0.
 
-    ``info`` per step: ``b``, ``b_F``, ``k_F``, ``k_F_rule``, ``remark2``, ``delta``,
-    ``psi`` (of the row's barrier) and the QP diagnostics of :class:`HOCBFFilter`.
-    A filter evaluates into buffers it owns: use one instance per thread.
+    ``info`` per step: ``b`` (N,), ``psi`` (the row barriers' chains, concatenated),
+    ``b_F``, ``k_F``, ``k_F_rule``, ``remark2`` (scalars for one barrier, else (N,)),
+    ``delta`` (the source barriers' scalings, concatenated) and the common entries
+    (docs/diagnostics.md).
     """
+
+    _live = ("k_F0",)
 
     def __init__(
         self,
         system: ControlAffineSystem,
-        barrier: HOCBF | EnergyBarrier,
+        barrier: HOCBF | EnergyBarrier | Sequence[HOCBF | EnergyBarrier],
         bounds: InputBounds,
         k_F0: float = 1.0,
         alpha_F: Linear | Power | None = None,
         solver: str = "daqp",
         on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
         b_F_tol: float = 1e-9,
-        form: FeasibilityForm = FeasibilityForm.EQ18,
+        form: FeasibilityForm | str = FeasibilityForm.EQ18,
         adapt_k_F: bool = True,
         compile: CompileMode | str = "auto",
+        weight: Any = None,
     ) -> None:
-        if isinstance(barrier, EnergyBarrier):
-            row, feasibility = barrier.barrier, barrier.feasibility
-        elif isinstance(barrier, HOCBF):
-            row, feasibility = barrier, FeasibilityConstraint(barrier, form)
-        else:
-            raise TypeError(
-                f"barrier must be a HOCBF or EnergyBarrier, got {type(barrier).__name__}"
-            )
-        if row.system is not system:
-            raise ValueError(f"barrier '{row.name}' was built for another system")
-        check_bounds(system, bounds)
+        super().__init__(system, bounds, weight, solver, on_infeasible, compile, "feasibility_qp")
         if not bounds.is_finite:
             raise BoundsError("FeasibilityGuaranteedFilter needs finite input bounds")
-        if not (np.isfinite(k_F0) and k_F0 >= 0):
-            raise ValueError(f"k_F0 must be a finite number >= 0, got {k_F0!r}")
-        self.system, self.barrier, self.bounds = system, barrier, bounds
-        self.row, self.feasibility = row, feasibility
-        self.k_F0 = float(k_F0)
-        self.alpha_F = alpha_F if alpha_F is not None else Linear(1.0)
-        self.solver = solver
-        self.on_infeasible = OnInfeasible.parse(on_infeasible)
-        self.b_F_tol = float(b_F_tol)
-        self.adapt_k_F = bool(adapt_k_F)
-        self.name = row.name
-        self._terms, self._b_F = _compile_terms(row, feasibility)
-        self._H = np.eye(system.n_controls)
-        self._names = (f"hocbf:{row.name}", f"feasibility:{row.name}")
-        self._ones = np.ones(feasibility.source.relative_degree)
-        mode = CompileMode.parse(compile)
-        self._fast = _FastStep(self, mode) if solver == "daqp" else None
-
-    def b_F(self, t: float, x: Any, delta: Any = None) -> float:
-        """b_F at time t [s] and state x (n,), with Remark 2 scalings delta (default ones)."""
-        lo, hi = self.bounds.at(t)
-        d = self._ones if delta is None else delta
-        return float(self._b_F(as_vector(x, self.system.n_states, "x"), d, lo, hi))
+        form = parse_option(FeasibilityForm, form, "form")
+        many = isinstance(barrier, (list, tuple))
+        given = tuple(barrier) if many else (barrier,)
+        if not given:
+            raise ValueError("FeasibilityGuaranteedFilter needs at least one barrier")
+        parts = []
+        for bar in given:
+            if isinstance(bar, EnergyBarrier):
+                row, feas = bar.barrier, bar.feasibility
+            elif isinstance(bar, HOCBF):
+                row, feas = bar, FeasibilityConstraint(bar, form)
+            else:
+                raise TypeError(
+                    f"barrier must be a HOCBF or EnergyBarrier, got {type(bar).__name__}"
+                )
+            if row.system is not system:
+                raise ValueError(f"barrier '{row.name}' was built for another system")
+            parts.append((row, feas, *_terms_functions(row, feas)))
+        self.barrier = barrier
+        self.barriers = given
+        self._parts = tuple(parts)
+        self.row, self.feasibility = parts[0][0], parts[0][1]
+        self._k_F0 = nonnegative("k_F0", k_F0)
+        self.alpha_F = check_class_k(alpha_F if alpha_F is not None else Linear(1.0), "alpha_F")
+        b_F_tol = float(b_F_tol) if isinstance(b_F_tol, (int, float, np.number)) else b_F_tol
+        if not isinstance(b_F_tol, float) or not np.isfinite(b_F_tol):
+            raise ValueError(f"b_F_tol must be a finite number, got {b_F_tol!r}")
+        self.b_F_tol = b_F_tol
+        self.adapt_k_F = checked_flag("adapt_k_F", adapt_k_F)
+        self._freeze()
 
     @property
-    def compiled(self) -> bool:
-        """True when the per-step terms run as C code (False: CasADi's VM or no DAQP path)."""
-        return self._fast is not None and self._fast.step.compiled
+    def k_F0(self) -> float:
+        """Reference gain of QP (22) (live: assigning it changes every execution path)."""
+        return self._k_F0
 
-    def build_qp(self, t: float, x: Any, u_nom: Any) -> QP:
-        """The QP (20) at time t [s], state x (n,), nominal u_nom (q,), k_F from (22)."""
-        return self._step(t, x, u_nom)[0]
+    @k_F0.setter
+    def k_F0(self, value: float) -> None:
+        value = nonnegative("k_F0", value)
+        object.__setattr__(self, "_k_F0", value)
+        self._set_live("k_F0", value)
 
-    def _compiled_qp(self, t: float, x: Any, u_nom: Any) -> QP:
-        """:meth:`build_qp` from the compiled terms (equal up to round-off), for Type2Filter."""
-        if self._fast is not None and self._fast.prepare(t, x, u_nom) is not None:
-            return self._fast.qp.snapshot()
-        return self.build_qp(t, x, u_nom)
-
-    def solve(self, t: float, x: Any, u_nom: Any) -> FilterResult:
-        """Filter u_nom (q,) at time t [s] and state x (n,)."""
-        fast = self._fast
-        if fast is not None:
-            result = fast.solve(t, x, u_nom)
-            if result is not None:
-                return result
-        qp, info = self._step(t, x, u_nom)
-        return interpret(qp, solve_qp(qp, self.solver), self.on_infeasible, info)
-
-    def _step(self, t: float, x: Any, u_nom: Any) -> tuple[QP, dict[str, Any]]:
-        x = as_vector(x, self.system.n_states, "x")
-        u_nom = checked_nominal(u_nom, self.system.n_controls)
+    def b_F(self, t: float, x: Any, delta: Any = None, params: Any = None) -> float:
+        """b_F of the first barrier at time t [s], state x (n,), Remark 2 scalings delta."""
+        row, feas, _, b_F_fn = self._parts[0]
+        m = feas.source.relative_degree
+        d = np.ones(m) if delta is None else as_vector(delta, m, "delta")
+        p = np.zeros(0) if params is None else as_vector(params, row.n_params, "params")
         lo, hi = self.bounds.at(t)
-        dlo, dhi = self.bounds.rate(t)
-        delta, fired = self._ones, False
-        terms = self._terms(x, delta, lo, hi, dlo, dhi)
-        if float(terms[2]) <= self.b_F_tol:  # terms[2] is b_F: Theorem 1 needs b_F > 0
-            fired = True
-            delta = remark2_delta(
-                lambda d: float(self._b_F(x, d, lo, hi)),
-                self.feasibility.source,
-                x,
+        return float(b_F_fn(t, as_vector(x, self.system.n_states, "x"), p, d, lo, hi))
+
+    def add_terms(self, builder: QPBuilder) -> None:
+        sym = builder.sym
+        for row, feas, terms, b_F_fn in self._parts:
+            source = feas.source
+            t, x, p = builder.barrier_args(row)
+            k_F0 = builder.setting(f"k_F0/{row.name}", self._k_F0)
+            psi_source = source.psi_function(t, x, p, ca.DM.ones(source.relative_degree))
+            delta, fired = remark2_delta_expr(
+                lambda d, t=t, x=x, p=p, fn=b_F_fn: fn(t, x, p, d, sym.lower, sym.upper),
+                source,
+                psi_source,
                 self.b_F_tol,
             )
-            terms = self._terms(x, delta, lo, hi, dlo, dhi)
-        a, c, b_F, drift, Lg_b_F, psi, b = (np.asarray(v, dtype=float).reshape(-1) for v in terms)
-        b_F, drift, c0 = float(b_F[0]), float(drift[0]), float(c[0])
-        if not self.adapt_k_F:
-            k_F, rule = self.k_F0, "fixed"
-        elif b_F > 0:
-            gain = adaptive_k_F(self.k_F0, float(self.alpha_F(b_F)), drift, Lg_b_F, a, -c0, lo, hi)
-            k_F, rule = gain.k_F, gain.rule
-        else:
-            k_F, rule = self.k_F0, "theorem1_not_applicable"
-        A = np.vstack([a, Lg_b_F])
-        rhs = np.array([c0, -(drift + k_F * self.alpha_F(b_F))])
-        qp = QP(self._H, -u_nom, A, rhs, lo, hi, self._names)
-        info = {
-            "b": b,
-            "psi": psi,
-            "b_F": b_F,
-            "k_F": k_F,
-            "k_F_rule": rule,
-            "remark2": fired,
-            "delta": np.array(delta, dtype=float),
-        }
-        return qp, info
+            a, c, b_F, drift, Lg_b_F, psi, b = terms(t, x, p, delta, *sym.box)
+            alpha = self.alpha_F(b_F)
+            if self.adapt_k_F:
+                k, rule, _ = adaptive_k_F_expr(
+                    k_F0, alpha, drift, Lg_b_F, a, -c, sym.lower, sym.upper
+                )
+                applies = ca.logic_and(b_F > 0, alpha > 0)
+                k_F = ca.if_else(applies, k, k_F0)
+                rule = ca.if_else(applies, rule, float(NOT_APPLICABLE))
+            else:
+                k_F, rule = k_F0, ca.SX(float(FIXED))
+            builder.add_row(a, c, f"hocbf:{row.name}")
+            builder.add_row(Lg_b_F, -(drift + k_F * alpha), f"feasibility:{row.name}")
+            builder.per_barrier("b", b, masked=False)
+            builder.per_barrier("psi", psi)
+            builder.per_barrier("b_F", b_F, scalar_if_one=True)
+            builder.per_barrier("k_F", k_F, scalar_if_one=True)
+            builder.per_barrier("k_F_rule", rule, "code", K_F_RULES, scalar_if_one=True)
+            builder.per_barrier("remark2", fired, "bool", scalar_if_one=True)
+            builder.per_barrier("delta", delta)
 
     def __repr__(self) -> str:
         return (
@@ -187,136 +175,30 @@ class FeasibilityGuaranteedFilter:
         )
 
 
-def _compile_terms(row: HOCBF, feas: FeasibilityConstraint) -> tuple[ca.Function, ca.Function]:
-    """One Function for every per-step term, and a small one for b_F alone (Remark 2)."""
+def _terms_functions(row: HOCBF, feas: FeasibilityConstraint) -> tuple[ca.Function, ca.Function]:
+    """(t, x, p, delta, box...) -> (a, c, b_F, drift, L_g b_F, psi, b) of one barrier, and
+    (t, x, p, delta, lower, upper) -> b_F for Remark 2's candidates.
+
+    delta scales the source of b_F (the row itself, or b_D for an energy barrier, whose
+    row keeps delta = 1); drift = L_f b_F + d_t b_F.
+    """
     source = feas.source
-    x = row.system.x
-    delta = source.delta
-    a, c = row.a_expr, row.c_expr
-    psi, b = ca.vertcat(*row.psi_exprs), row.b_expr
-    if source is not row:  # energy barrier: Remark 2 scales b_D's terms, the row keeps delta = 1
-        ones = ca.DM.ones(row.relative_degree)
-        a, c, psi = (ca.substitute(e, row.delta, ones) for e in (a, c, psi))
+    exprs = [row.a_expr, row.c_expr, ca.vertcat(*row.psi_exprs), row.b_expr]
+    if source is not row:  # energy barrier: the row in b_D's symbols, its own delta at 1
+        exprs = ca.substitute(
+            exprs,
+            [row.delta, row.t, row.p],
+            [ca.DM.ones(row.relative_degree), source.t, source.p],
+        )
+    a, c, psi, b = exprs
     drift = feas.Lf_b_F_expr + feas.dt_b_F_expr
-    inputs = [x, delta, *feas.bound_symbols]
+    head = [source.t, source.system.x, source.p, source.delta]
     terms = ca.Function(
-        f"{row.name}_feasibility_terms",
-        inputs,
+        function_name(row.name, "feasibility_terms"),
+        [*head, *feas.bound_symbols],
         [a, c, feas.b_F_expr, drift, feas.Lg_b_F_expr, psi, b],
     )
-    b_F = ca.Function(f"{row.name}_b_F", [x, delta, feas.lower, feas.upper], [feas.b_F_expr])
-    return terms, b_F
-
-
-class _FastStep:
-    """The per-step path with DAQP: one compiled Function writes the whole QP (20) with the
-    k_F of (22) into a :class:`PreparedQP`. Remark 2 searches delta on a buffered b_F;
-    what Theorem 1 leaves to the general path is handed back (None), and every
-    non-optimal outcome is verified exactly as on the general path."""
-
-    def __init__(self, flt: FeasibilityGuaranteedFilter, mode: CompileMode) -> None:
-        self.filter = flt
-        q = flt.system.n_controls
-        self.qp = PreparedQP(q, 2, flt._names)
-        self.step = CompiledFunction(
-            _step_function(flt),
-            mode,
-            inputs=(None, None, flt._ones.copy()),
-            outputs=(self.qp.A.reshape(-1), self.qp.blower, self.qp.bupper[:q], self.qp.f),
-        )
-        (self.x, self.u_nom, self.delta, self.lower, self.upper, *self.rates) = self.step.inputs
-        self.psi, self.scalars = self.step.outputs[4], self.step.outputs[5]
-        # b_F alone for Remark 2's search, reading the step's own x and bounds.
-        self.b_F = CompiledFunction(
-            flt._b_F, mode, inputs=(self.x, flt._ones.copy(), self.lower, self.upper)
-        )
-        self.varying = flt.bounds.is_time_varying
-        if not self.varying:
-            self._write_bounds(0.0)
-
-    def _write_bounds(self, t: float) -> None:
-        bounds = self.filter.bounds
-        self.lower[:], self.upper[:] = bounds.at(t)
-        self.rates[0][:], self.rates[1][:] = bounds.rate(t)
-
-    def _b_F_of(self, delta: np.ndarray) -> float:
-        self.b_F.inputs[1][:] = delta
-        self.b_F.evaluate()
-        return float(self.b_F.outputs[0][0])
-
-    def solve(self, t: float, x: Any, u_nom: Any) -> FilterResult | None:
-        info = self.prepare(t, x, u_nom)
-        if info is None:
-            return None
-        u = self.qp.solve_point()
-        if u is not None:
-            return optimal_result(u, self.qp.residual, info)
-        return interpret(self.qp.snapshot(), self.qp.solution(), self.filter.on_infeasible, info)
-
-    def prepare(self, t: float, x: Any, u_nom: Any) -> dict[str, Any] | None:
-        """Write QP (20) into ``self.qp``; its info, or None if the general path decides."""
-        flt = self.filter
-        write_vector(self.x, x, "x")
-        write_vector(self.u_nom, u_nom, "u_nom")
-        if self.varying:
-            self._write_bounds(t)
-        self.step.evaluate()
-        b_F, k_F, rule, _, alpha_F, u_sum, drift = self.scalars.tolist()
-        if not math.isfinite(u_sum):  # NaN or inf in u_nom: the general check raises
-            checked_nominal(u_nom, len(self.u_nom))
-        fired = not b_F > flt.b_F_tol
-        delta = flt._ones
-        if fired:
-            delta = remark2_delta(self._b_F_of, flt.feasibility.source, self.x, flt.b_F_tol)
-            self.delta[:] = delta
-            self.step.evaluate()
-            self.delta[:] = 1.0
-            b_F, k_F, rule, _, alpha_F, _, drift = self.scalars.tolist()
-        if not flt.adapt_k_F:
-            rule_name = "fixed"
-        elif b_F > 0:
-            if not alpha_F > 0:
-                return None  # the general path raises as adaptive_k_F does
-            rule_name = RULES[int(rule)]
-        else:  # Theorem 1 does not apply: k_F = k_F0 in the feasibility row
-            k_F, rule_name = flt.k_F0, "theorem1_not_applicable"
-            self.qp.blower[-1] = -(drift + k_F * alpha_F)
-        psi = self.psi.copy()
-        return {
-            "b": psi[:1].copy(),
-            "psi": psi,
-            "b_F": b_F,
-            "k_F": k_F,
-            "k_F_rule": rule_name,
-            "remark2": fired,
-            "delta": np.array(delta, dtype=float),
-        }
-
-
-def _step_function(flt: FeasibilityGuaranteedFilter) -> ca.Function:
-    """(x, u_nom, delta, lower, upper, lower_rate, upper_rate) -> the data of QP (20):
-    A (2q, row-major), blower (q + 2), upper (q), f = -u_nom (q), psi (m),
-    [b_F, k_F, rule code, rule index, alpha_F(b_F), sum(u_nom), L_f b_F + d_t b_F]."""
-    row, feas = flt.row, flt.feasibility
-    x, delta = row.system.x, feas.source.delta
-    u_nom = ca.SX.sym("u_nom", row.system.n_controls)
-    a, c, psi = row.a_expr, row.c_expr, ca.vertcat(*row.psi_exprs)
-    if feas.source is not row:  # as in _compile_terms
-        ones = ca.DM.ones(row.relative_degree)
-        a, c, psi = (ca.substitute(e, row.delta, ones) for e in (a, c, psi))
-    b_F, Lg_b_F = feas.b_F_expr, feas.Lg_b_F_expr
-    drift = feas.Lf_b_F_expr + feas.dt_b_F_expr
-    alpha_F = flt.alpha_F(b_F)
-    if flt.adapt_k_F:
-        k_F, rule, index = adaptive_k_F_expr(
-            flt.k_F0, alpha_F, drift, Lg_b_F, a, -c, feas.lower, feas.upper
-        )
-    else:
-        k_F, rule, index = ca.SX(flt.k_F0), ca.SX(-1.0), ca.SX(-1.0)
-    blower = ca.vertcat(feas.lower, c, -(drift + k_F * alpha_F))
-    scalars = ca.vertcat(b_F, k_F, rule, index, alpha_F, ca.sum1(u_nom), drift)
-    return ca.Function(
-        f"{row.name}_fg_step",
-        [x, u_nom, delta, *feas.bound_symbols],
-        [ca.vertcat(a, Lg_b_F), blower, feas.upper, -u_nom, psi, scalars],
+    b_F = ca.Function(
+        function_name(row.name, "b_F"), [*head, feas.lower, feas.upper], [feas.b_F_expr]
     )
+    return terms, b_F

@@ -9,32 +9,22 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from hocbf.core.barrier import HOCBF
 from hocbf.core.bounds import InputBounds
 from hocbf.core.compiled import CompileMode
-from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
-from hocbf.filters.augmented_qp import (
-    AugmentedFastPath,
-    augmented_step_function,
-    checked_barriers,
-    evaluate_rows,
-    positive,
-    row_terms,
-    row_terms_function,
-    solve_augmented,
-)
-from hocbf.filters.hocbf_filter import check_bounds, checked_nominal
-from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import QP
+from hocbf.filters.base import SafetyFilter, checked_barriers, positive
+from hocbf.filters.result import OnInfeasible
+from hocbf.filters.step import QPBuilder
 
 DEFAULT_P_OMEGA = 1e6
 """Default decay penalty p_omega [u^2] (omega is dimensionless); see :class:`OptimalDecayFilter`."""
 
 
-class OptimalDecayFilter:
+class OptimalDecayFilter(SafetyFilter):
     """min ||u - u_nom||^2 + p_omega sum_i (omega_i - omega_0)^2
     s.t.  a_i @ u + omega_i alpha_m(psi_{m-1}^i) >= -(L_f^m b_i + S(b_i)),  omega_i >= omega_min,
     u in U.
@@ -63,21 +53,16 @@ class OptimalDecayFilter:
     needs; the default 1e6 makes the filter agree with QP (13) to that order where the
     box does not bind, while omega is free to grow where it does.
 
-    With the ``"daqp"`` solver a step runs on the compiled path (one Function writes the
-    z-QP into fixed buffers, see :mod:`hocbf.filters.augmented_qp`); any other solver
-    builds a :class:`QP` per step. Both give the same statuses, info and fallbacks.
-
     Args:
-        system, barriers, bounds, solver, on_infeasible, compile: as for
+        system, barriers, bounds, solver, on_infeasible, compile, weight: as for
             :class:`HOCBFFilter`.
         omega_0: nominal decay factor (finite, >= omega_min); 1 gives the plain row.
         p_omega: weight of (omega - omega_0)^2 (finite, > 0).
         omega_min: lower bound of every omega_i (finite or -inf).
 
     ``info`` per step: ``b`` (N,), ``omega`` (N,), ``alpha_m`` (N,) the values
-    alpha_m(psi_{m-1}), and the QP diagnostics of :class:`HOCBFFilter`. On a fallback
-    ``omega`` is the least-violating point's, not an optimum.
-    A filter evaluates into buffers it owns: use one instance per thread.
+    alpha_m(psi_{m-1}), and the common entries. On a fallback ``omega`` is the
+    least-violating point's, not an optimum.
     """
 
     def __init__(
@@ -91,88 +76,40 @@ class OptimalDecayFilter:
         solver: str = "daqp",
         on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
         compile: CompileMode | str = "auto",
+        weight: Any = None,
     ) -> None:
-        self.system = system
-        self.barriers = checked_barriers(system, barriers, "OptimalDecayFilter")
-        check_bounds(system, bounds)
-        self.bounds = bounds
+        super().__init__(system, bounds, weight, solver, on_infeasible, compile, "optimal_decay_qp")
+        self.barriers = checked_barriers(barriers, system, "OptimalDecayFilter", HOCBF)
         self.p_omega = positive("p_omega", p_omega)
         omega_min = float(omega_min)
         if np.isnan(omega_min) or omega_min == np.inf:
             raise ValueError(f"omega_min must be finite or -inf, got {omega_min!r}")
-        if not (np.isfinite(omega_0) and omega_0 >= omega_min):
+        if not (isinstance(omega_0, (int, float)) and np.isfinite(omega_0) and omega_0 >= omega_min):
             raise ValueError(
                 f"omega_0 must be a finite number >= omega_min = {omega_min}, got {omega_0!r}"
             )
         self.omega_0, self.omega_min = float(omega_0), omega_min
-        self.solver = solver
-        self.on_infeasible = OnInfeasible.parse(on_infeasible)
-        q, n_bar = system.n_controls, len(self.barriers)
-        self._rows = row_terms_function(self.barriers)
-        self._H = np.diag(np.concatenate([np.ones(q), np.full(n_bar, self.p_omega)]))
-        self._q_omega = np.full(n_bar, -self.p_omega * self.omega_0)
-        self._omega_lo, self._omega_hi = np.full(n_bar, omega_min), np.full(n_bar, np.inf)
-        self._names = tuple(f"optimal_decay:{b.name}" for b in self.barriers)
-        mode = CompileMode.parse(compile)
-        self._fast = None
-        if solver == "daqp":
-            A, c0, alpha, b = row_terms(self.barriers)
-            self._fast = AugmentedFastPath(
-                augmented_step_function("optimal_decay_step", system, A, alpha, c0, b),
-                q,
-                np.full(n_bar, self.p_omega),
-                self._q_omega,
-                self._omega_lo,
-                self._omega_hi,
-                bounds,
-                self._names,
-                mode,
-            )
+        self._freeze()
 
-    @property
-    def compiled(self) -> bool:
-        """True when the per-step terms run as C code (False: CasADi's VM or no DAQP path)."""
-        return self._fast is not None and self._fast.compiled
-
-    def build_qp(self, t: float, x: Any, u_nom: Any) -> QP:
-        """The QP over z = (u (q,), omega (N,)) at time t [s], state x (n,), nominal u_nom."""
-        return self._step(t, x, u_nom)[0]
-
-    def solve(self, t: float, x: Any, u_nom: Any) -> FilterResult:
-        """Filter u_nom (q,) at time t [s] and state x (n,)."""
-        fast = self._fast
-        if fast is None:
-            return self._solve_general(t, x, u_nom)
-        fast.prepare(t, x, u_nom)
-        info = {"b": fast.b.copy(), "alpha_m": fast.coef.copy()}
-        res, omega = fast.solve(self.on_infeasible, info)
-        res.info["omega"] = omega
-        return res
-
-    def _solve_general(self, t: float, x: Any, u_nom: Any) -> FilterResult:
-        """:meth:`solve` through a :class:`QP` and ``solve_qp`` (any solver)."""
-        qp, info = self._step(t, x, u_nom)
-        res, omega = solve_augmented(
-            qp, self.system.n_controls, self.solver, self.on_infeasible, info
+    def add_terms(self, builder: QPBuilder) -> None:
+        q, N = builder.q, len(self.barriers)
+        j0 = builder.add_variables(
+            N, self.omega_min, ca.inf, self.p_omega, -self.p_omega * self.omega_0
         )
-        res.info["omega"] = omega
-        return res
-
-    def _step(self, t: float, x: Any, u_nom: Any) -> tuple[QP, dict[str, Any]]:
-        x = as_vector(x, self.system.n_states, "x")
-        u_nom = checked_nominal(u_nom, self.system.n_controls)
-        A, c0, alpha, b = evaluate_rows(self._rows, x)
-        lo, hi = self.bounds.at(t)
-        qp = QP(
-            self._H,
-            np.concatenate([-u_nom, self._q_omega]),
-            np.hstack([A, np.diag(alpha)]),
-            c0,
-            np.concatenate([lo, self._omega_lo]),
-            np.concatenate([hi, self._omega_hi]),
-            self._names,
-        )
-        return qp, {"b": b, "alpha_m": alpha}
+        alphas = []
+        for i, bar in enumerate(self.barriers):
+            t, x, p = builder.barrier_args(bar)
+            m = bar.relative_degree
+            last_off = ca.DM.ones(m)
+            last_off[m - 1] = 0.0  # c0 = -(L_f^m b + S(b)): the row without alpha_m
+            a, c0 = bar.constraint_function(t, x, p, last_off)
+            psi = bar.psi_function(t, x, p, ca.DM.ones(m))
+            alpha = bar.alphas[m - 1](psi[m - 1])
+            builder.add_row(a, c0, f"optimal_decay:{bar.name}", w={j0 + i: alpha})
+            builder.per_barrier("b", psi[0], masked=False)
+            alphas.append(alpha)
+        builder.per_barrier("alpha_m", ca.vertcat(*alphas))
+        builder.post("omega", "float", lambda z: z[q + j0 : q + j0 + N])
 
     def __repr__(self) -> str:
         names = [b.name for b in self.barriers]

@@ -4,43 +4,57 @@ Eq. (30) scales alpha_m by delta_m > 1, which raises b_F by (delta_m - 1) alpha_
 when psi_{m-1} > 0. When that cannot help (psi_{m-1} <= 0), eq. (31) scales an inner
 alpha_i by delta_i > 1 if d/dt alpha_i(psi_{i-1}) > 0 and by 0 < delta_i < 1 otherwise.
 The paper gives no magnitude for delta: we try powers of two (2, 4, ..., 2^10, or their
-inverses) and keep the first that brings b_F above the tolerance.
+inverses) in that order and keep the first that brings b_F above the tolerance, else the
+best tried. The search is unrolled into the step's graph: every candidate is evaluated and
+the choice made with if_else, the same choice a loop would make.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
+import casadi as ca
 
 from hocbf.core.barrier import HOCBF
 
 MAX_DOUBLINGS = 10
 
 
-def remark2_delta(
-    b_F_of: Callable[[np.ndarray], float], source: HOCBF, x: np.ndarray, tol: float
-) -> np.ndarray:
-    """The scalings delta (m,) that make b_F > tol, or the best tried if none does."""
+def remark2_delta_expr(
+    b_F_of: Callable[[ca.SX], ca.SX], source: HOCBF, psi: ca.SX, tol: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """(delta (m,), fired): the scalings Remark 2 picks, ones unless b_F(ones) <= tol.
+
+    Args:
+        b_F_of: delta (m,) -> b_F at the step's state with those scalings.
+        source: the HOCBF b_F is derived from. psi: its (m,) chain at delta = ones.
+        tol: Remark 2 fires when b_F <= tol (NaN fires too: ``not b_F > tol``).
+    """
     m = source.relative_degree
-    psi = source.psi(x)
-    best = np.ones(m)
-    best_value = b_F_of(best)
-    candidates: list[tuple[int, float]] = []
-    if source.alphas[m - 1](psi[m - 1]) > 0:
-        candidates.append((m - 1, 2.0))
+    ones = ca.DM.ones(m)
+    base = b_F_of(ones)
+    fired = ca.logic_not(base > tol)
+    best, best_value = ca.SX(ones), base
+    chosen, found = ca.SX(ones), ca.SX(0.0)
+    candidates: list[tuple[int, ca.SX, ca.SX]] = [
+        (m - 1, ca.SX(2.0), source.alphas[m - 1](psi[m - 1]) > 0)
+    ]
     for i in range(m - 1, 0, -1):  # eq. (31), psi index i-1, alpha index i (0-based i-1)
         alpha = source.alphas[i - 1]
         Lf_psi = psi[i] - alpha(psi[i - 1])  # psi_i = L_f psi_{i-1} + alpha_i(psi_{i-1})
-        rate = float(alpha.derivative(psi[i - 1])) * Lf_psi
-        candidates.append((i - 1, 2.0 if rate > 0 else 0.5))
-    for index, factor in candidates:
+        rate = alpha.derivative(psi[i - 1]) * Lf_psi
+        candidates.append((i - 1, ca.if_else(rate > 0, 2.0, 0.5), ca.SX(1.0)))
+    for index, factor, valid in candidates:
         for k in range(1, MAX_DOUBLINGS + 1):
-            delta = np.ones(m)
+            delta = ca.SX(ones)
             delta[index] = factor**k
             value = b_F_of(delta)
-            if value > best_value:
-                best, best_value = delta, value
-            if value > tol:
-                return delta
-    return best
+            open_ = ca.logic_and(valid, ca.logic_not(found))
+            better = ca.logic_and(open_, value > best_value)
+            best = ca.if_else(better, delta, best)
+            best_value = ca.if_else(better, value, best_value)
+            hit = ca.logic_and(open_, value > tol)
+            chosen = ca.if_else(hit, delta, chosen)
+            found = ca.logic_or(found, hit)
+    delta = ca.if_else(found, chosen, best)
+    return ca.if_else(fired, delta, ones), fired

@@ -1,4 +1,5 @@
-"""The Type-2 HOCBF filter for several barriers (paper eqs. 36-42, Theorem 3)."""
+"""The Type-2 HOCBF filter for several barriers (paper eqs. 36-42, Theorem 3), as a
+combinator: every sub-filter's terms in one step, masked by its activation set."""
 
 from __future__ import annotations
 
@@ -8,119 +9,155 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hocbf.core.compiled import CompiledFunction
-from hocbf.core.symbolic import as_vector
+from hocbf.core.symbolic import to_sx
+from hocbf.core.system import ControlAffineSystem
+from hocbf.errors import NotCompilableError
+from hocbf.filters.base import SafetyFilter
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
-from hocbf.filters.hocbf_filter import HOCBFFilter, checked_nominal, interpret
-from hocbf.filters.result import FilterResult
-from hocbf.qp import QP, QPStatus, solve_qp
+from hocbf.filters.hocbf_filter import HOCBFFilter
+from hocbf.filters.step import QPBuilder
 
-Activation = float | Callable[[np.ndarray], float]
+Activation = float | Callable[[Any], Any]
 SubFilter = FeasibilityGuaranteedFilter | HOCBFFilter
 
+ACTIVATION_SAMPLES = 16
+ACTIVATION_RTOL = 1e-9
 
-class Type2Filter:
+
+class Type2Filter(SafetyFilter):
     """Switch between single-barrier filters by the activation sets A_i = {0 <= b_i <= a_i}.
 
     Outside every A_i the nominal input is returned (status ``NOT_ACTIVE``; u_nom is
     saturated to the box, as Theorem 3 assumes u_nom in U, and ``info["u_nom_clipped"]``
-    says whether that changed it). Inside exactly one A_i, filter i solves its QP (39)-(42).
+    says whether that changed it). Inside exactly one A_i the QP is filter i's (39)-(42).
     Theorem 3 assumes the A_i never overlap; where they do at the current state, this is
     reported, never resolved silently: status ``OVERLAP``, ``info["active_mask"]`` marks them,
     and u comes from one QP holding the rows of every active filter (its verified status
     in ``info["qp_status"]``; the least-violation fallback if it is infeasible).
 
+    All of it is one step Function: rows of inactive sub-filters are ``0 u >= -inf``.
+
     Args:
         filters: one single-barrier filter per barrier, all on the same system and bounds
-            (FeasibilityGuaranteedFilter, or HOCBFFilter with one barrier).
-        activation: a_i per filter: a float >= 0, or a callable x -> float (e.g. the
-            kinetic energy 1/2 qd^T M qd of eq. 57).
+            (FeasibilityGuaranteedFilter, or HOCBFFilter with one barrier); their solver,
+            policy, compile mode and weight are the first one's.
+        activation: a_i per filter: a float >= 0, or a callable x -> float written with
+            CasADi operations (e.g. the kinetic energy 1/2 qd^T M qd of eq. 57; it is
+            checked against its numeric value at sample states).
+
+    ``info``: ``b`` (N,) every barrier's value, ``active_mask`` (N,), ``active_index``
+    (-1 unless exactly one set is active), ``u_nom_clipped``, the sub-filters' entries
+    (each barrier's entry NaN / False / "" where its set is inactive) and the common ones.
     """
 
     def __init__(self, filters: Sequence[SubFilter], activation: Sequence[Activation]) -> None:
-        self.filters = tuple(filters)
-        if not self.filters:
+        filters = tuple(filters)
+        if not filters:
             raise ValueError("Type2Filter needs at least one filter")
-        if len(activation) != len(self.filters):
+        first = filters[0]
+        super().__init__(
+            first.system, first.bounds, first.weight, first.solver, first.on_infeasible,
+            first.compile_mode, "type2",
+        )  # fmt: skip
+        if len(activation) != len(filters):
             raise ValueError(
-                f"activation needs one entry per filter: {len(self.filters)} filters, "
+                f"activation needs one entry per filter: {len(filters)} filters, "
                 f"{len(activation)} activation entries"
             )
-        for i, a in enumerate(activation):
-            if not callable(a) and not (np.isfinite(a) and a >= 0):
-                raise ValueError(f"activation[{i}] must be a float >= 0 or a callable, got {a!r}")
-        self.activation = tuple(activation)
-        self.system = self.filters[0].system
-        self.bounds = self.filters[0].bounds
-        for f in self.filters:
-            if isinstance(f, HOCBFFilter) and len(f.barriers) != 1:
+        for i, f in enumerate(filters):
+            if not isinstance(f, (FeasibilityGuaranteedFilter, HOCBFFilter)):
+                raise TypeError(f"filters[{i}] must be a FeasibilityGuaranteedFilter or HOCBFFilter")
+            if isinstance(f, HOCBFFilter) and (len(f.barriers) != 1 or f.clf is not None):
                 raise ValueError("each HOCBFFilter in a Type2Filter must hold exactly one barrier")
+            if isinstance(f, FeasibilityGuaranteedFilter) and len(f.barriers) != 1:
+                raise ValueError("each filter in a Type2Filter must hold exactly one barrier")
             if f.system is not self.system:
                 raise ValueError("all filters of a Type2Filter must share one system")
-        self._barriers = [_row_barrier(f) for f in self.filters]
-        values = ca.Function(
-            "type2_barrier_values",
+            if not _same_bounds(f.bounds, self.bounds):
+                raise ValueError(f"filters[{i}] has other input bounds than filters[0]")
+        for i, a in enumerate(activation):
+            if not callable(a) and not (
+                isinstance(a, (int, float)) and np.isfinite(a) and a >= 0
+            ):
+                raise ValueError(f"activation[{i}] must be a float >= 0 or a callable, got {a!r}")
+        self.filters = filters
+        self.activation = tuple(activation)
+        self._edges = ca.Function(
+            "type2_edges",
             [self.system.x],
-            [ca.vertcat(*(bar.b_expr for bar in self._barriers))],
+            [ca.vertcat(*[symbolic_activation(a, self.system) for a in self.activation])],
         )
-        # Small Function: the virtual machine on buffers costs well under a microsecond.
-        self._values = CompiledFunction(values, compile="vm")
+        self._freeze()
 
-    def edges(self, x: np.ndarray) -> np.ndarray:
-        """a_i(x) for every filter, shape (N,); a callable shared by several filters (the
-        arm's kinetic energy, eq. 57) is evaluated once."""
-        values: dict[int, float] = {}
-        out = np.empty(len(self.activation))
-        for i, a in enumerate(self.activation):
-            if callable(a):
-                key = id(a)
-                if key not in values:
-                    values[key] = float(a(x))
-                out[i] = values[key]
-            else:
-                out[i] = float(a)
-        return out
+    def add_terms(self, builder: QPBuilder) -> None:
+        sym = builder.sym
+        edges = self._edges(sym.x)
+        active, sub_settings = [], []
+        for i, sub in enumerate(self.filters):
+            row = sub.row if isinstance(sub, FeasibilityGuaranteedFilter) else sub.barriers[0]
+            b = row.value_function(*builder.barrier_args(row))
+            on = ca.logic_and(b >= 0, b <= edges[i])
+            active.append(on)
+            builder.mask = on
+            before = builder.n_settings
+            sub.add_terms(builder)
+            sub_settings.append((sub, builder.settings_since(before)))
+        self._sub_settings = sub_settings
+        builder.mask = None
+        mask = ca.vertcat(*active)
+        n_active = ca.sum1(mask)
+        builder.mode = n_active > 0
+        builder.overlap = n_active > 1
+        index = ca.SX(-1.0)
+        for i in range(len(active)):
+            index = ca.if_else(ca.logic_and(n_active == 1, mask[i]), float(i), index)
+        builder.diag.add("active_mask", mask, "bool")
+        builder.diag.add("active_index", index, "int", scalar=True)
+        u_pass = ca.fmin(ca.fmax(sym.u_nom, sym.lower), sym.upper)
+        clipped = ca.logic_and(n_active == 0, ca.mmax(ca.fabs(u_pass - sym.u_nom)) > 0)
+        builder.diag.add("u_nom_clipped", clipped, "bool", scalar=True)
 
-    def solve(self, t: float, x: Any, u_nom: Any) -> FilterResult:
-        x = as_vector(x, self.system.n_states, "x")
-        u_nom = checked_nominal(u_nom, self.system.n_controls)
-        self._values.inputs[0][:] = x
-        self._values.evaluate()
-        b = self._values.outputs[0].copy()
-        edges = self.edges(x)
-        mask = (b >= 0) & (b <= edges)
-        active = np.flatnonzero(mask)
-        info: dict[str, Any] = {"b_all": b, "active_mask": mask, "active_index": -1}
-        if active.size == 0:
-            lo, hi = self.bounds.at(t)
-            u = np.clip(u_nom, lo, hi)
-            info["u_nom_clipped"] = bool(np.any(u != u_nom))
-            return FilterResult(u, QPStatus.NOT_ACTIVE, info)
-        if active.size == 1:
-            i = int(active[0])
-            res = self.filters[i].solve(t, x, u_nom)
-            return FilterResult(res.u, res.status, {**res.info, **info, "active_index": i})
-        return self._overlap(t, x, u_nom, active, info)
+    def edges(self, x: Any) -> np.ndarray:
+        """a_i(x) for every filter, shape (N,)."""
+        return np.asarray(self._edges(np.asarray(x, dtype=float)), dtype=float).reshape(-1)
 
-    def _overlap(
-        self, t: float, x: np.ndarray, u_nom: np.ndarray, active: np.ndarray, info: dict
-    ) -> FilterResult:
-        qps = [self.filters[i]._compiled_qp(t, x, u_nom) for i in active]
-        joint = QP(
-            qps[0].H,
-            qps[0].q,
-            np.vstack([p.A for p in qps]),
-            np.concatenate([p.c for p in qps]),
-            qps[0].lower,
-            qps[0].upper,
-            tuple(name for p in qps for name in p.row_names),
-        )
-        solution = solve_qp(joint, self.filters[0].solver)
-        res = interpret(joint, solution, self.filters[0].on_infeasible, info)
-        return FilterResult(
-            res.u, QPStatus.OVERLAP, {**res.info, "qp_status": solution.status.name}
-        )
+    def __repr__(self) -> str:
+        return f"Type2Filter(filters={list(self.filters)!r})"
 
 
-def _row_barrier(f: SubFilter):
-    return f.row if isinstance(f, FeasibilityGuaranteedFilter) else f.barriers[0]
+def _same_bounds(a: Any, b: Any) -> bool:
+    if a is b:
+        return True
+    if a.is_time_varying or b.is_time_varying:
+        return False
+    return all(np.array_equal(u, v) for u, v in zip(a.at(0.0), b.at(0.0), strict=True))
+
+
+def symbolic_activation(a: Any, system: ControlAffineSystem) -> ca.SX:
+    """a_i(x) as an SX expression in ``system.x``, checked against the callable.
+
+    A float is a constant. A callable is called with the SX state (``PlanarArm3.
+    kinetic_energy`` accepts one); the expression must agree with the callable at seeded
+    random states.
+    """
+    if not callable(a):
+        return ca.SX(float(a))
+    try:
+        expr = to_sx(a(system.x), "activation(x)")
+    except Exception as err:  # a user callable: any failure means no symbolic form
+        raise NotCompilableError(
+            f"Type-2 activation {a!r} cannot be evaluated on a CasADi SX state ({err}); "
+            "write it with CasADi operations (or numpy functions that accept SX)"
+        ) from err
+    if expr.shape != (1, 1):
+        raise NotCompilableError(f"activation {a!r} must return a scalar, got {expr.shape}")
+    fn = ca.Function("activation", [system.x], [expr])
+    rng = np.random.default_rng(0)
+    for x in rng.standard_normal((ACTIVATION_SAMPLES, system.n_states)):
+        want, got = float(a(x)), float(fn(x))
+        if not abs(got - want) <= ACTIVATION_RTOL * max(1.0, abs(want)):
+            raise NotCompilableError(
+                f"the symbolic form of activation {a!r} gives {got!r} at x={x.tolist()}, "
+                f"the callable {want!r}"
+            )
+    return expr

@@ -30,7 +30,9 @@ from hocbf.core.bounds import InputBounds
 from hocbf.core.compiled import CompileMode
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
-from hocbf.sim.compiled_filter import BoxSymbols, Outputs, symbolic_filter
+from hocbf.filters.base import SafetyFilter
+from hocbf.filters.step import FilterStep
+from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
 
 
@@ -103,19 +105,18 @@ class CompiledStep:
             ``jit``. vm_function: the same graph in CasADi's virtual machine. Generated C
             code aborts the whole call where DAQP reports failure (``error_on_fail`` is not
             honoured there), so a chunk whose JIT call fails is rerun in the VM.
-        layout: names of the blocks of ``out`` (u, u_nom, and with a filter u_qp, lam_a,
-            lam_x, A, c, use_qp, needs_python, diag).
-        symbolic: the symbolic filter (None unfiltered); its diagnostics are in "diag".
-        diag_layout: names inside the "diag" block.
-        n_rows: QP rows k. jit: whether ``function`` is compiled C. compile_s: build time [s].
+        layout: names of the blocks of ``out`` (u, u_nom, and with a filter the step
+            Function's outputs, the solver's z, lam_a, lam_x and the post diagnostics).
+        step: the filter's :class:`FilterStep` (None unfiltered).
+        n_filter_inputs: the schedule columns after the controller's (box, rates, t, p, s).
+        jit: whether ``function`` is compiled C. compile_s: build time [s].
     """
 
     function: ca.Function
     vm_function: ca.Function
     layout: Outputs
-    symbolic: Any
-    diag_layout: Outputs
-    n_rows: int
+    step: FilterStep | None
+    n_filter_inputs: int
     jit: bool
     compile_s: float
     controller: CompilableController
@@ -163,11 +164,18 @@ class CompiledStep:
             self._copies.append(ca.Function(name, inputs, outputs, self.jit_opts))
         return self._copies[copy - 1]
 
-    def schedule(self, t: np.ndarray) -> np.ndarray:
-        """(N, p) per-step inputs at times t (N,): controller schedule, box, box rates."""
+    def schedule(
+        self, t: np.ndarray, p: np.ndarray | None = None, s: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(N, w) per-step inputs at times t (N,): controller schedule, then (with a
+        filter) box, box rates, t, the filter's parameters p and live settings s."""
         blocks = [np.asarray(self.controller.schedule(t), dtype=float).reshape(len(t), -1)]
-        if self.bounds is not None:
+        if self.step is not None:
             blocks.append(box_schedule(self.bounds, t))
+            blocks.append(np.asarray(t, dtype=float).reshape(-1, 1))
+            for v in (p, s):
+                v = np.zeros(0) if v is None else np.asarray(v, dtype=float).reshape(-1)
+                blocks.append(np.broadcast_to(v, (len(t), v.size)))
         return np.hstack(blocks)
 
 
@@ -225,7 +233,11 @@ def compile_step(
     dt: float,
     mode: CompileMode,
 ) -> CompiledStep:
-    """Build the step Function; NotCompilableError if a part has no symbolic form."""
+    """Build the step Function; NotCompilableError if a part has no symbolic form.
+
+    The filter enters through its one step Function (docs/architecture.md): the rollout
+    evaluates exactly what :meth:`hocbf.SafetyFilter.solve` evaluates.
+    """
     if not isinstance(controller, CompilableController):
         raise NotCompilableError(
             f"the nominal controller ({type(controller).__name__}) has no symbolic form: the "
@@ -234,11 +246,24 @@ def compile_step(
             "implemented by hocbf.controllers.PID); a plain Python callable runs in "
             "hocbf.simulate"
         )
+    step = None
+    if safety_filter is not None:
+        if not isinstance(safety_filter, SafetyFilter):
+            raise NotCompilableError(
+                f"the compiled rollout runs hocbf's safety filters (SafetyFilter); got "
+                f"{type(safety_filter).__name__}: use hocbf.simulate for other filters"
+            )
+        if safety_filter.solver != "daqp":
+            raise NotCompilableError(
+                f"the compiled rollout solves the QP with DAQP inside CasADi, but the filter "
+                f"uses solver={safety_filter.solver!r}; build the filter with solver='daqp' or "
+                "use hocbf.simulate"
+            )
+        step = safety_filter.step
     started = time.perf_counter()
     n, q = system.n_states, system.n_controls
     nz = int(np.asarray(controller.initial_state()).size)
     p_c = int(np.asarray(controller.schedule(np.zeros(1))).size)
-    symbolic = None if safety_filter is None else symbolic_filter(safety_filter)
     x, z = ca.SX.sym("x", n), ca.SX.sym("z", nz)
     w_c = ca.SX.sym("w_ctrl", p_c)
     u_nom, z_next = controller.compiled_step(x, z, w_c, dt)
@@ -248,23 +273,31 @@ def compile_step(
             f"{type(controller).__name__}.compiled_step returned shapes {u_nom.shape} and "
             f"{z_next.shape}, expected ({q}, 1) and ({nz}, 1)"
         )
-    diag = Outputs()
-    if symbolic is None:
+    if step is None:
         terms = ca.Function("terms", [x, z, w_c], [u_nom, z_next])
-        n_rows, w_all = 0, w_c
+        w_all, filter_inputs = w_c, 0
     else:
-        box = BoxSymbols(*(ca.SX.sym(name, q) for name in ("lo", "hi", "dlo", "dhi")))
-        rows = symbolic.rows(x, u_nom, box, diag)
-        n_rows = rows.A.shape[0]
-        w_all = ca.vertcat(w_c, box.lower, box.upper, box.lower_rate, box.upper_rate)
-        # A step left to Python gets a harmless QP (rows 0 u >= -inf): its rows may hold
-        # NaN (k_F at b_F <= 0), on which DAQP fails and the JIT code aborts the chunk.
-        A = ca.if_else(rows.needs_python, ca.SX.zeros(rows.A.shape), rows.A)
-        c = ca.if_else(rows.needs_python, -ca.inf * ca.SX.ones(rows.c.shape), rows.c)
+        extra = [ca.SX.sym(name, size) for name, size in (
+            ("lo", q), ("hi", q), ("dlo", q), ("dhi", q), ("t", 1), ("p", step.n_params),
+            ("s", len(step.settings)),
+        )]  # fmt: skip
+        lo, hi, dlo, dhi, t, p, s = extra
+        H, f, At, blower, bupper, use_qp, u_pass, flags, diag = step.function(
+            t, x, u_nom, lo, hi, dlo, dhi, p, s
+        )
+        # A step with non-finite QP data is left to the numeric driver (FAILED, named):
+        # the compiled QP gets harmless data (DAQP failing would abort the JIT chunk).
+        bad = flags[1] < 0.5
+        f = ca.if_else(bad, ca.SX.zeros(f.shape), f)
+        At = ca.if_else(bad, ca.SX.zeros(At.shape), At)
+        rows = blower[step.nz :]
+        blower = ca.vertcat(blower[: step.nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows))
+        w_all = ca.vertcat(w_c, *extra)
+        filter_inputs = w_all.numel() - p_c
         terms = ca.Function(
             "terms",
             [x, z, w_all],
-            [u_nom, z_next, A, c, rows.use_qp, rows.needs_python, diag.vector()],
+            [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag],
         )
     opts = None if mode is CompileMode.VM else jit_options()
     if opts is None and mode is CompileMode.JIT:
@@ -272,16 +305,15 @@ def compile_step(
             "compile='jit' needs a C compiler (gcc or cc on PATH) and the DAQP headers of the "
             "CasADi wheel; use compile='auto' to fall back to CasADi's virtual machine"
         )
-    args = (system, terms, n, nz, w_all.numel(), q, n_rows, dt)
+    args = (system, terms, step, n, nz, w_all.numel(), p_c, q, dt)
     vm_function, layout = _step_function(*args, None)
     function = vm_function if opts is None else _step_function(*args, opts)[0]
     return CompiledStep(
         function=function,
         vm_function=vm_function,
         layout=layout,
-        symbolic=symbolic,
-        diag_layout=diag,
-        n_rows=n_rows,
+        step=step,
+        n_filter_inputs=filter_inputs,
         jit=opts is not None,
         jit_opts=opts,
         compile_s=time.perf_counter() - started,
@@ -293,11 +325,12 @@ def compile_step(
 def _step_function(
     system: ControlAffineSystem,
     terms: ca.Function,
+    step: FilterStep | None,
     n: int,
     nz: int,
     p: int,
+    p_c: int,
     q: int,
-    k: int,
     dt: float,
     opts: dict[str, Any] | None,
 ) -> tuple[ca.Function, Outputs]:
@@ -305,36 +338,38 @@ def _step_function(
     x, z, w = ca.MX.sym("x", n), ca.MX.sym("z", nz), ca.MX.sym("w", p)
     rk4 = rk4_step_function(system)
     layout = Outputs()
-    if k == 0:
+    if step is None:
         u_nom, z_next = terms(x, z, w)
         u = u_nom
         layout.add("u", u)
         layout.add("u_nom", u_nom)
     else:
-        u_nom, z_next, A, c, use_qp, needs_python, diag = terms(x, z, w)
-        lo, hi = w[p - 4 * q : p - 3 * q], w[p - 3 * q : p - 2 * q]
+        u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
+        n_z, k = step.nz, step.k
+        box = w[p_c : p_c + 4 * q]
+        lo, hi = box[:q], box[q : 2 * q]
+        t = w[p_c + 4 * q]
+        rest = w[p_c + 4 * q + 1 :]
         solver = ca.conic(
             "filter_qp",
             "daqp",
-            {"h": ca.Sparsity.diag(q), "a": ca.Sparsity.dense(k, q)},
+            {"h": ca.Sparsity.dense(n_z, n_z), "a": ca.Sparsity.dense(k, n_z)},
             {"error_on_fail": False},
         )
-        sol = solver(h=ca.DM.eye(q), g=-u_nom, a=A, lba=c, uba=ca.inf, lbx=lo, ubx=hi)
-        u_qp = sol["x"]
-        # A verified point is clipped into the box (removes round-off only), as the filters do.
-        u = ca.if_else(use_qp, ca.fmin(ca.fmax(u_qp, lo), hi), ca.fmin(ca.fmax(u_nom, lo), hi))
+        sol = solver(h=H, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
+                     ubx=bupper[:n_z])  # fmt: skip
+        z_qp = sol["x"]
+        # A verified point is clipped into the box (removes round-off only), as the driver does.
+        u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
+        z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
+        post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
+                                  rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
         for name, expr in (
-            ("u", u),
-            ("u_nom", u_nom),
-            ("u_qp", u_qp),
-            ("lam_a", sol["lam_a"]),
-            ("lam_x", sol["lam_x"]),
-            ("A", A),
-            ("c", c),
-            ("use_qp", use_qp),
-            ("needs_python", needs_python),
-            ("diag", diag),
-        ):
+            ("u", u), ("u_nom", u_nom), ("z", z_qp), ("lam_a", sol["lam_a"]),
+            ("lam_x", sol["lam_x"]), ("H", H), ("f", f), ("At", At), ("blower", blower),
+            ("bupper", bupper), ("use_qp", use_qp), ("flags", flags), ("diag", diag),
+            ("post", post),
+        ):  # fmt: skip
             layout.add(name, expr)
     x_next = rk4(x, u, dt)
     outputs = [x_next, z_next, layout.vector()]

@@ -4,10 +4,12 @@ The horizon runs in chunks through a ``mapaccum`` of one compiled step (controll
 filter QP + RK4, see :mod:`hocbf.sim.compiled_step`). After each chunk every step is
 checked in NumPy (:mod:`hocbf.sim.rollout_check`); the first step the compiled path cannot
 vouch for -- an answer that fails the residual or KKT check (an infeasible or failed QP),
-a Remark 2 step, a non-finite value -- is redone exactly as :func:`hocbf.simulate` does it
+non-finite QP data or a non-finite value -- is redone exactly as :func:`hocbf.simulate` does it
 (controller, ``safety_filter.solve``, RK4), and the compiled loop restarts after it. So
-certified INFEASIBLE statuses, the least-violation fallback and Remark 2 come from the
-filter itself, and the trajectory matches ``simulate``'s.
+certified INFEASIBLE statuses and the least-violation fallback come from the filter
+itself, and the trajectory matches ``simulate``'s. The filter enters the loop through its
+one step Function, so Remark 2, Type-2 overlaps and extra decision variables (slack,
+optimal decay) run compiled.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from hocbf.core.compiled import CompileMode
 from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
+from hocbf.filters.base import SafetyFilter
+from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.qp import PRIMAL_TOL, QPStatus
-from hocbf.sim.compiled_filter import COMPILED_REASON
 from hocbf.sim.compiled_step import CompiledStep, compile_step, jit_options
 from hocbf.sim.rollout_check import InfoTable, chunk_kkt_ok, chunk_residuals
 from hocbf.sim.simulate import StatefulController, rk4_step_function, run_metadata
@@ -41,6 +44,8 @@ FIRST_CHUNK = 8
 GROWTH = 8
 MAX_CHUNK = 4096
 MAX_PYTHON_RUN = 64
+
+COMPILED_REASON = "compiled daqp (CasADi conic): point and KKT conditions verified"
 
 _CACHE: dict[tuple, tuple[Any, CompiledStep]] = {}
 _CACHE_SIZE = 8
@@ -57,6 +62,7 @@ def rollout(
     on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
     progress: Callable[[int, int], None] | None = None,
     compile: CompileMode | str = CompileMode.AUTO,
+    params: Any = None,
 ) -> Trajectory:
     """:func:`hocbf.simulate` with the loop compiled; same arguments, same Trajectory.
 
@@ -64,10 +70,11 @@ def rollout(
         system, controller, safety_filter, x0, dt, duration, on_infeasible, progress: as
             for :func:`hocbf.simulate`. The controller must implement
             :class:`hocbf.sim.compiled_step.CompilableController` (``hocbf.controllers.PID``
-            does); the filter must be a FeasibilityGuaranteedFilter, HOCBFFilter or
-            Type2Filter of those, with solver "daqp".
+            does); the filter any :class:`hocbf.SafetyFilter` with solver "daqp".
         compile: ``"auto"`` (JIT with gcc -O2 when a compiler is found, else CasADi's
             virtual machine), ``"jit"`` or ``"vm"``.
+        params: the filter's runtime parameters, constant over the run (see
+            :meth:`hocbf.SafetyFilter.solve`); its live settings are read at the start.
 
     Differences from ``simulate``: at compiled steps ``info["solver_reason"]`` says
     "compiled daqp ...", and ``info["solve_s"]`` is the chunk's wall time per step
@@ -82,8 +89,8 @@ def rollout(
     policy, n_steps, x = _checked_run(system, x0, dt, duration, on_infeasible)
     compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
-    schedule = compiled.schedule(t_grid[:-1])
-    run = _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule)
+    p, schedule = _schedule(compiled, safety_filter, params, t_grid)
+    run = _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
     wall = time.perf_counter()
     run.finish(progress)
     return run.trajectory(time.perf_counter() - wall, x0=x, dt=dt, duration=duration)
@@ -100,6 +107,7 @@ def rollout_batch(
     on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
     compile: CompileMode | str = CompileMode.AUTO,
     threads: int = 2,
+    params: Any = None,
 ) -> list[Trajectory]:
     """:func:`rollout` from each row of ``x0s`` (B, n), the B runs in one CasADi call.
 
@@ -123,9 +131,9 @@ def rollout_batch(
     policy, n_steps = checked[0][0], checked[0][1]
     compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
-    schedule = compiled.schedule(t_grid[:-1])
+    p, schedule = _schedule(compiled, safety_filter, params, t_grid)
     runs = [
-        _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule)
+        _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
         for _, _, x in checked
     ]
     wall = time.perf_counter()
@@ -189,6 +197,16 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
         in_batch = kept
 
 
+def _schedule(
+    compiled: CompiledStep, safety_filter: Any, params: Any, t_grid: np.ndarray
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """The filter's parameter vector and the per-step schedule of the whole horizon."""
+    if safety_filter is None:
+        return None, compiled.schedule(t_grid[:-1])
+    p = safety_filter.param_vector(params)
+    return p, compiled.schedule(t_grid[:-1], p, safety_filter._settings.copy())
+
+
 def _checked_run(
     system: ControlAffineSystem, x0: Any, dt: float, duration: float, on_infeasible: Any
 ) -> tuple[OnInfeasible, int, np.ndarray]:
@@ -226,8 +244,11 @@ def _compiled(
 
 
 def _fingerprint(obj: Any) -> tuple:
-    """Hashable snapshot of an object's numeric, string and tuple attributes (and sub-filters)."""
-    if obj is None:
+    """Hashable snapshot of an object's numeric and string attributes (a controller's gains).
+
+    A filter's settings are fixed at construction or live inputs of the step, so its
+    identity is its key."""
+    if obj is None or isinstance(obj, SafetyFilter):
         return ()
     items: list[tuple[str, Any]] = []
     for name, value in sorted(vars(obj).items()) if hasattr(obj, "__dict__") else ():
@@ -235,8 +256,6 @@ def _fingerprint(obj: Any) -> tuple:
             items.append((name, value.tobytes()))
         elif isinstance(value, (bool, int, float, str, enum.Enum)):
             items.append((name, value))
-        elif isinstance(value, tuple) and name == "filters":
-            items.append((name, tuple(_fingerprint(f) for f in value)))
     return tuple(items)
 
 
@@ -253,8 +272,10 @@ class _Run:
         x0: np.ndarray,
         t_grid: np.ndarray,
         schedule: np.ndarray,
+        params: np.ndarray | None = None,
     ) -> None:
         self.system, self.controller, self.filter = system, controller, safety_filter
+        self.params = params
         self.compiled, self.policy = compiled, policy
         self.t, self.schedule = t_grid, schedule
         self.dt = float(t_grid[1])  # t_grid = arange(N + 1) * dt, so t_grid[1] is dt itself
@@ -272,7 +293,7 @@ class _Run:
         self.info = InfoTable(N)
         # why steps ran in Python: the check that failed, or "after_python" for the steps
         # sent there directly after a chunk that failed at once (see MAX_PYTHON_RUN)
-        self.python_reasons = {"unverified_qp": 0, "remark2": 0, "non_finite": 0, "after_python": 0}
+        self.python_reasons = {"unverified_qp": 0, "non_finite_qp": 0, "non_finite": 0, "after_python": 0}
         self._rk4: ca.Function | None = None
         self.vm_reruns = 0
         self.pending: str | None = None  # reason of a step left for the Python path
@@ -347,28 +368,45 @@ class _Run:
             self.pending = str(reason[j])
         return False
 
+    def _params_mapping(self) -> Any:
+        if self.params is None:
+            return None
+        return {b.name: self.params[b.start : b.start + b.size] for b in self.filter.step.params}
+
+    def _qp_blocks(self, out: np.ndarray) -> dict[str, np.ndarray]:
+        layout, step = self.compiled.layout, self.compiled.step
+        L, nz, k = out.shape[0], step.nz, step.k
+        blower, bupper = layout.take("blower", out), layout.take("bupper", out)
+        return {
+            "H": layout.take("H", out).reshape(L, nz, nz),
+            "f": layout.take("f", out),
+            "A": layout.take("At", out).reshape(L, k, nz),
+            "c": blower[:, nz:],
+            "zlo": blower[:, :nz],
+            "zhi": bupper[:, :nz],
+        }
+
     def _verify(self, X: np.ndarray, out: np.ndarray, W: np.ndarray):
-        layout, q = self.compiled.layout, self.q
+        layout = self.compiled.layout
         u, u_nom = layout.take("u", out), layout.take("u_nom", out)
         finite = np.isfinite(X).all(axis=1) & np.isfinite(u).all(axis=1)
         finite &= np.isfinite(u_nom).all(axis=1)
         L = out.shape[0]
         reason = np.full(L, "non_finite", dtype=object)
-        if self.compiled.n_rows == 0:
+        if self.compiled.step is None:
             return finite, reason, np.zeros(L, dtype=bool), np.full(L, np.nan)
-        k = self.compiled.n_rows
-        A = layout.take("A", out).reshape(L, q, k).transpose(0, 2, 1)
-        c, u_qp = layout.take("c", out), layout.take("u_qp", out)
+        qp = self._qp_blocks(out)
+        z = layout.take("z", out)
         lam_a, lam_x = layout.take("lam_a", out), layout.take("lam_x", out)
-        p = W.shape[1]
-        lo, hi = W[:, p - 4 * q : p - 3 * q], W[:, p - 3 * q : p - 2 * q]
         use_qp = layout.take("use_qp", out)[:, 0] > 0.5
-        needs_python = layout.take("needs_python", out)[:, 0] > 0.5
-        residual = chunk_residuals(A, c, u_qp, lo, hi)
-        verified = (residual <= PRIMAL_TOL) & chunk_kkt_ok(A, c, u_qp, u_nom, lam_a, lam_x, lo, hi)
-        reason[finite & needs_python] = "remark2"
-        reason[finite & ~needs_python & use_qp & ~verified] = "unverified_qp"
-        trusted = finite & ~needs_python & (~use_qp | verified)
+        qp_finite = layout.take("flags", out)[:, 1] > 0.5
+        residual = chunk_residuals(qp["A"], qp["c"], z, qp["zlo"], qp["zhi"])
+        verified = (residual <= PRIMAL_TOL) & chunk_kkt_ok(
+            qp["H"], qp["f"], qp["A"], qp["c"], z, lam_a, lam_x, qp["zlo"], qp["zhi"]
+        )
+        reason[finite & ~qp_finite] = "non_finite_qp"
+        reason[finite & qp_finite & use_qp & ~verified] = "unverified_qp"
+        trusted = finite & (~use_qp | (qp_finite & verified))
         return trusted, reason, use_qp, residual
 
     def _record_compiled(
@@ -379,19 +417,24 @@ class _Run:
         u, u_nom = layout.take("u", out), layout.take("u_nom", out)
         self.xs[k + 1 : k + 1 + j] = X
         self.us[k : k + j], self.u_noms[k : k + j] = u, u_nom
-        symbolic = self.compiled.symbolic
-        if symbolic is None:
+        step = self.compiled.step
+        if step is None:
             self.status[k : k + j] = QPStatus.NOT_ACTIVE
             return
-        self.status[k : k + j] = symbolic.statuses(
-            self.compiled.diag_layout, layout.take("diag", out)
-        )
-        columns = symbolic.info(self.compiled.diag_layout, layout.take("diag", out), u, u_nom)
-        columns["solver_reason"] = (np.full(j, COMPILED_REASON), use_qp)
-        columns["residual"] = (residual, use_qp)
-        columns["fallback"] = (np.zeros(j, dtype=bool), use_qp)
-        columns["worst_violation"] = (np.zeros(j), use_qp)
-        for key, (values, present) in columns.items():
+        overlap = layout.take("flags", out)[:, 0] > 0.5
+        status = np.where(use_qp, QPStatus.OPTIMAL, QPStatus.NOT_ACTIVE)
+        qp_status = status.copy()
+        status[overlap] = QPStatus.OVERLAP
+        self.status[k : k + j] = status
+        columns = step.diagnostics.decode_rows(layout.take("diag", out))
+        columns.update(step.post_diagnostics.decode_rows(layout.take("post", out)))
+        columns["qp_status"] = qp_status
+        columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
+        columns["residual"] = np.where(use_qp, residual, np.nan)
+        columns["fallback"] = np.zeros(j, dtype=bool)
+        columns["worst_violation"] = np.zeros(j)
+        present = np.ones(j, dtype=bool)
+        for key, values in columns.items():
             self.info.put_rows(key, k, values, present)
 
     # -- one step exactly as simulate ----------------------------------------------------
@@ -405,7 +448,7 @@ class _Run:
             result = FilterResult(u_nom, QPStatus.NOT_ACTIVE, {})
         else:
             started = time.perf_counter()
-            result = self.filter.solve(t, x, u_nom)
+            result = self.filter.solve(t, x, u_nom, self._params_mapping())
             self.solve_s[k] = time.perf_counter() - started
         if self.policy is OnInfeasible.RAISE and result.status is QPStatus.INFEASIBLE:
             raise InfeasibleQPError(

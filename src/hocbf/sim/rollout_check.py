@@ -10,6 +10,7 @@ certify the unique optimum, independently of what the solver claimed.
 
 from __future__ import annotations
 
+import enum
 from typing import Any
 
 import numpy as np
@@ -39,34 +40,39 @@ def chunk_residuals(
 
 
 def chunk_kkt_ok(
+    H: np.ndarray,
+    f: np.ndarray,
     A: np.ndarray,
     c: np.ndarray,
-    u: np.ndarray,
-    u_nom: np.ndarray,
+    z: np.ndarray,
     lam_a: np.ndarray,
     lam_x: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
 ) -> np.ndarray:
-    """(L,) True where (u, lam) satisfy the KKT conditions (CasADi's sign convention).
+    """(L,) True where (z, lam) satisfy the KKT conditions (CasADi's sign convention) of
+    ``min 1/2 z'Hz + f'z  s.t.  A z >= c, lower <= z <= upper``.
 
-    CasADi: u - u_nom + A' lam_a + lam_x = 0, lam_a <= 0 for rows ``A u >= c``,
+    CasADi: H z + f + A' lam_a + lam_x = 0, lam_a <= 0 for rows ``A z >= c``,
     lam_x < 0 at an active lower bound and > 0 at an active upper bound.
+    H (L, nz, nz), f (L, nz), A (L, k, nz), c (L, k), z (L, nz).
     """
+    Hz = np.einsum("lij,lj->li", H, z)
     row_force = np.einsum("lkq,lk->lq", A, lam_a)
     size = np.maximum.reduce(
-        [np.ones(len(u)), np.abs(u_nom).max(1), np.abs(row_force).max(1), np.abs(lam_x).max(1)]
-    )
-    stationary = np.abs(u - u_nom + row_force + lam_x).max(axis=1) <= KKT_TOL * size
+        [np.ones(len(z)), np.abs(f).max(1), np.abs(Hz).max(1), np.abs(row_force).max(1),
+         np.abs(lam_x).max(1)]
+    )  # fmt: skip
+    stationary = np.abs(Hz + f + row_force + lam_x).max(axis=1) <= KKT_TOL * size
     dual_tol = KKT_TOL * size[:, None]
     with np.errstate(invalid="ignore"):
         ok = stationary & (lam_a <= dual_tol).all(axis=1)
         if A.shape[1]:
             scale = np.maximum(1.0, np.abs(A).max(axis=2))
-            slack = (np.einsum("lkq,lq->lk", A, u) - c) / scale
+            slack = (np.einsum("lkq,lq->lk", A, z) - c) / scale
             ok &= ((lam_a >= -dual_tol) | (slack <= PRIMAL_TOL)).all(axis=1)
-        ok &= ((lam_x >= -dual_tol) | (u - lower <= PRIMAL_TOL)).all(axis=1)
-        ok &= ((lam_x <= dual_tol) | (upper - u <= PRIMAL_TOL)).all(axis=1)
+        ok &= ((lam_x >= -dual_tol) | (z - lower <= PRIMAL_TOL)).all(axis=1)
+        ok &= ((lam_x <= dual_tol) | (upper - z <= PRIMAL_TOL)).all(axis=1)
     return ok & np.isfinite(lam_a).all(axis=1) & np.isfinite(lam_x).all(axis=1)
 
 
@@ -85,16 +91,19 @@ class InfoTable:
     def _column(self, key: str, sample: Any) -> np.ndarray:
         col = self._cols.get(key)
         if col is None:
-            if isinstance(sample, str) or (
-                isinstance(sample, np.ndarray) and sample.dtype.kind == "U"
+            shape = np.shape(sample)
+            if isinstance(sample, enum.Enum):
+                kind, col = "object", np.full(self.n, None, dtype=object)
+            elif isinstance(sample, str) or (
+                isinstance(sample, np.ndarray) and sample.dtype.kind in "UO"
             ):
-                kind, col = "str", np.full(self.n, "", dtype=object)
+                kind, col = "str", np.full((self.n, *shape), "", dtype=object)
             elif isinstance(sample, (bool, np.bool_)) or (
-                isinstance(sample, np.ndarray) and sample.dtype == bool and sample.ndim == 0
+                isinstance(sample, np.ndarray) and sample.dtype == bool
             ):
-                kind, col = "bool", np.zeros(self.n, dtype=bool)
+                kind, col = "bool", np.zeros((self.n, *shape), dtype=bool)
             else:
-                kind, col = "float", np.full((self.n, *np.shape(sample)), np.nan)
+                kind, col = "float", np.full((self.n, *shape), np.nan)
             self._cols[key], self._kind[key] = col, kind
         return col
 
@@ -102,10 +111,7 @@ class InfoTable:
         """Rows start.. of ``key`` from a chunk; only rows where ``present`` are written."""
         if not present.any():
             return
-        first = values[int(np.argmax(present))]
-        if values.dtype == bool and values.ndim > 1:
-            first = first.astype(float)  # a mask like active_mask is stored as floats
-        col = self._column(key, first)
+        col = self._column(key, values[int(np.argmax(present))])
         idx = start + np.flatnonzero(present)
         col[idx] = values[present]
 
@@ -113,9 +119,7 @@ class InfoTable:
         for key, value in info.items():
             if value is None:
                 continue
-            col = self._column(key, value)
-            kind = self._kind[key]
-            col[k] = value if kind == "str" else (bool(value) if kind == "bool" else value)
+            self._column(key, value)[k] = value
 
     def finish(self) -> dict[str, np.ndarray]:
         out = {}

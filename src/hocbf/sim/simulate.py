@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import enum
 import functools
 import platform
 import time
@@ -172,11 +173,17 @@ def stack_info(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
     for key in keys:
         values = [info.get(key) for info in infos]
         sample = next(v for v in values if v is not None)
+        if isinstance(sample, enum.Enum):  # e.g. qp_status: an object array of members
+            out[key] = np.array(values, dtype=object)
+            continue
         if isinstance(sample, str):
             out[key] = np.array(["" if v is None else v for v in values], dtype=str)
             continue
         if isinstance(sample, (bool, np.bool_)):
             out[key] = np.array([bool(v) for v in values], dtype=bool)
+            continue
+        if isinstance(sample, np.ndarray) and sample.dtype.kind in "UbO":
+            out[key] = np.array(values)  # per-barrier strings or flags: fixed shape per step
             continue
         shape = np.shape(sample)
         filler = np.full(shape, np.nan)

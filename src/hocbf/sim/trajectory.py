@@ -59,9 +59,14 @@ class Trajectory:
             path = path.with_suffix(path.suffix + ".npz")
         arrays = {"t": self.t, "x": self.x, "u": self.u, "u_nom": self.u_nom}
         arrays["status"] = np.array([s.name for s in self.status], dtype=str)
+        status_keys = []
         for key, value in self.info.items():
+            if value.dtype == object and value.size and isinstance(value.flat[0], QPStatus):
+                status_keys.append(key)  # e.g. qp_status: stored by member name
+                value = np.array([s.name for s in value.flat], dtype=str).reshape(value.shape)
             arrays[f"info/{key}"] = value
-        arrays["metadata_json"] = np.array(json.dumps(self.metadata, default=_jsonable))
+        meta = {**self.metadata, "_status_info_keys": status_keys}
+        arrays["metadata_json"] = np.array(json.dumps(meta, default=_jsonable))
         np.savez_compressed(path, **arrays)
         return path
 
@@ -72,6 +77,11 @@ class Trajectory:
             info = {k[len("info/") :]: data[k] for k in data.files if k.startswith("info/")}
             status = np.array([QPStatus[s] for s in data["status"]], dtype=object)
             metadata = json.loads(str(data["metadata_json"]))
+            for key in metadata.pop("_status_info_keys", []):
+                names = info[key]
+                info[key] = np.array([QPStatus[s] for s in names.flat], dtype=object).reshape(
+                    names.shape
+                )
             return cls(data["t"], data["x"], data["u"], data["u_nom"], status, info, metadata)
 
 

@@ -1,0 +1,262 @@
+"""What every safety filter shares: checked settings, runtime parameters, one step Function.
+
+A filter subclass only states its terms (:meth:`SafetyFilter.add_terms`) on a
+:class:`~hocbf.filters.step.QPBuilder`; the step Function, the numeric driver, the QP for
+other solvers and the rollout's symbolic step all come from that one statement.
+
+Settings are either live or read-only: a live one (``k_F0`` of the feasibility filter) is
+an input of the step Function and takes effect on every execution path at once; assigning
+any other public attribute after construction raises :class:`ReadOnlySettingError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from hocbf.core.bounds import InputBounds
+from hocbf.core.compiled import CompileMode
+from hocbf.core.system import ControlAffineSystem
+from hocbf.errors import DimensionError, NonFiniteInputError, ReadOnlySettingError
+from hocbf.filters.driver import StepDriver
+from hocbf.filters.result import FilterResult, OnInfeasible
+from hocbf.filters.step import FilterStep, QPBuilder
+from hocbf.qp import QP, SOLVERS, UnknownSolverError
+
+
+class SafetyFilter:
+    """Base of the safety filters: ``solve(t, x, u_nom, params=None) -> FilterResult``.
+
+    Args (shared by every filter):
+        system: the controlled :class:`ControlAffineSystem`.
+        bounds: the input box U (:class:`InputBounds`, size n_controls).
+        weight: cost matrix W (q, q), symmetric positive definite: the cost is
+            1/2 (u - u_nom)' W (u - u_nom); None is the identity (the paper's cost).
+        solver: QP backend (``"daqp"`` default; see ``hocbf.qp.SOLVERS``).
+        on_infeasible: ``"fallback"`` (least-violation input, ``info["fallback"]``) or
+            ``"raise"`` (:class:`~hocbf.errors.InfeasibleQPError` carrying the QP).
+        compile: how the step Function runs: ``"auto"`` (C when a compiler works),
+            ``"jit"`` or ``"vm"``; see :mod:`hocbf.core.compiled`.
+
+    A filter evaluates into buffers it owns: use one instance per thread.
+    """
+
+    _live: tuple[str, ...] = ()
+    _frozen = False
+
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        bounds: InputBounds,
+        weight: Any = None,
+        solver: str = "daqp",
+        on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
+        compile: CompileMode | str = "auto",
+        name: str = "filter",
+    ) -> None:
+        if not isinstance(system, ControlAffineSystem):
+            raise TypeError(
+                f"{type(self).__name__}: system must be a ControlAffineSystem, "
+                f"got {type(system).__name__}"
+            )
+        check_bounds(system, bounds)
+        if solver not in SOLVERS:
+            raise UnknownSolverError(f"unknown solver {solver!r}; valid names are {SOLVERS}")
+        self.system, self.bounds, self.solver = system, bounds, solver
+        self.weight = checked_weight(weight, system.n_controls)
+        self.on_infeasible = OnInfeasible.parse(on_infeasible)
+        self.compile_mode = CompileMode.parse(compile)
+        self.name = name
+        self._sinks: list[tuple[np.ndarray, dict[str, int]]] = []
+
+    # -- what a subclass states -------------------------------------------------------------
+    def add_terms(self, builder: QPBuilder) -> None:
+        """Add this filter's variables, rows and diagnostics to ``builder``."""
+        raise NotImplementedError
+
+    # -- the one definition ---------------------------------------------------------------
+    @cached_property
+    def step(self) -> FilterStep:
+        """The filter's :class:`FilterStep` (built once, on first use)."""
+        builder = QPBuilder(self.name, self.system.n_states, self.system.n_controls, self.weight)
+        self.add_terms(builder)
+        return builder.build()
+
+    @property
+    def step_function(self):
+        """The step Function (docs/architecture.md): what every driver evaluates."""
+        return self.step.function
+
+    @cached_property
+    def _settings(self) -> np.ndarray:
+        array = np.array([s.default for s in self.step.settings], dtype=float)
+        # a combinator's sub-filters write their live settings into this array too
+        for sub, index in self.__dict__.get("_sub_settings", ()):
+            sub._sinks.append((array, index))
+        return array
+
+    @cached_property
+    def _driver(self) -> StepDriver:
+        return StepDriver(self.step, self.bounds, self._settings, self.solver, self.compile_mode)
+
+    @property
+    def compiled(self) -> bool:
+        """True when the step runs as C code (False: CasADi's virtual machine)."""
+        return self._driver.compiled
+
+    @property
+    def parameters(self) -> dict[str, int]:
+        """Runtime parameters: barrier name -> size, in the order of the step's ``p``."""
+        return {b.name: b.size for b in self.step.params}
+
+    # -- numeric ----------------------------------------------------------------------------
+    def solve(self, t: float, x: Any, u_nom: Any, params: Any = None) -> FilterResult:
+        """Filter u_nom (q,) at time t [s] and state x (n,).
+
+        Args:
+            params: runtime parameters, a mapping barrier name -> 1-D array (or a plain
+                array when exactly one barrier is parameterised); None when none are.
+        """
+        p = self.param_vector(params)
+        return self._driver.solve(float(t), x, u_nom, p, self.on_infeasible)
+
+    def build_qp(self, t: float, x: Any, u_nom: Any, params: Any = None) -> QP:
+        """The step's QP over z at time t [s], state x, nominal u_nom (a copy)."""
+        driver = self._driver
+        driver.evaluate(float(t), x, u_nom, self.param_vector(params))
+        return driver.qp.snapshot()
+
+    def param_vector(self, params: Any) -> np.ndarray | None:
+        """The step's ``p`` from ``params`` (see :meth:`solve`); None when there are none."""
+        blocks = self.step.params
+        if not blocks:
+            if params is not None and not (isinstance(params, Mapping) and not params):
+                raise DimensionError(
+                    f"{type(self).__name__} has no parameterised barrier; got params={params!r}"
+                )
+            return None
+        if params is None:
+            raise DimensionError(
+                f"{type(self).__name__} needs runtime parameters for {[b.name for b in blocks]}"
+            )
+        if not isinstance(params, Mapping):
+            if len(blocks) != 1:
+                raise DimensionError(
+                    f"several barriers are parameterised ({[b.name for b in blocks]}): pass a "
+                    "mapping barrier name -> 1-D array"
+                )
+            params = {blocks[0].name: params}
+        extra = set(params) - {b.name for b in blocks}
+        if extra:
+            raise DimensionError(
+                f"params has unknown barrier name(s) {sorted(extra)}; parameterised barriers "
+                f"are {[b.name for b in blocks]}"
+            )
+        out = np.empty(self.step.n_params)
+        for b in blocks:
+            if b.name not in params:
+                raise DimensionError(f"params is missing barrier {b.name!r} ({b.size} values)")
+            value = np.asarray(params[b.name], dtype=float).reshape(-1)
+            if value.shape != (b.size,):
+                raise DimensionError(
+                    f"params[{b.name!r}] must have {b.size} values, got shape "
+                    f"{np.shape(params[b.name])}"
+                )
+            if not np.isfinite(value).all():
+                raise NonFiniteInputError(f"params[{b.name!r}] must be finite, got {value}")
+            out[b.start : b.start + b.size] = value
+        return out
+
+    # -- live and read-only settings ------------------------------------------------------
+    def _set_live(self, prefix: str, value: float) -> None:
+        """Write a live setting into this filter's ``s`` and every composite's copy."""
+        if "step" in self.__dict__:
+            for s in self.step.settings:
+                if s.name.split("/")[0] == prefix:
+                    self._settings[s.index] = value
+        for array, index in self._sinks:
+            for name, i in index.items():
+                if name.split("/")[0] == prefix:
+                    array[i] = value
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if self._frozen and not name.startswith("_") and name not in self._live:
+            raise ReadOnlySettingError(
+                f"{type(self).__name__}.{name} is fixed at construction (it is compiled into "
+                f"the filter's step); build a new filter. Live settings: {list(self._live)}"
+            )
+        object.__setattr__(self, name, value)
+
+    def _freeze(self) -> None:
+        object.__setattr__(self, "_frozen", True)
+
+
+def check_bounds(system: ControlAffineSystem, bounds: InputBounds) -> None:
+    if not isinstance(bounds, InputBounds):
+        raise TypeError(f"bounds must be an InputBounds, got {type(bounds).__name__}")
+    if bounds.size != system.n_controls:
+        raise DimensionError(
+            f"bounds have {bounds.size} entries but system '{system.name}' has "
+            f"{system.n_controls} inputs"
+        )
+
+
+def checked_weight(weight: Any, q: int) -> np.ndarray:
+    """W (q, q) symmetric positive definite (identity for None), or a clear error."""
+    if weight is None:
+        return np.eye(q)
+    try:
+        W = np.array(weight, dtype=float)
+    except (TypeError, ValueError):
+        raise DimensionError(f"weight must be a numeric (q, q) = ({q}, {q}) matrix") from None
+    if W.shape != (q, q):
+        raise DimensionError(f"weight must have shape ({q}, {q}), got {W.shape}")
+    if not np.isfinite(W).all():
+        raise ValueError(f"weight must be finite, got {W.tolist()}")
+    if not np.allclose(W, W.T, rtol=1e-12, atol=0.0):
+        raise ValueError(f"weight must be symmetric, got {W.tolist()}")
+    if np.linalg.eigvalsh(W).min() <= 0:
+        raise ValueError(f"weight must be positive definite, got eigenvalues {np.linalg.eigvalsh(W)}")
+    return W
+
+
+def positive(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number > 0."""
+    return _number(name, value, lambda v: v > 0, "> 0")
+
+
+def nonnegative(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number >= 0."""
+    return _number(name, value, lambda v: v >= 0, ">= 0")
+
+
+def _number(name: str, value: Any, ok, what: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise TypeError(f"{name} must be a finite number {what}, got {value!r}")
+    value = float(value)
+    if not (np.isfinite(value) and ok(value)):
+        raise ValueError(f"{name} must be a finite number {what}, got {value!r}")
+    return value
+
+
+def checked_flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def checked_barriers(barriers: Any, system: ControlAffineSystem, who: str, kind: type) -> tuple:
+    """``barriers`` as a non-empty tuple of ``kind`` written for ``system``."""
+    out = (barriers,) if isinstance(barriers, kind) else tuple(barriers)
+    if not out:
+        raise ValueError(f"{who} needs at least one barrier")
+    for b in out:
+        if not isinstance(b, kind):
+            raise TypeError(f"{who}: barriers must be {kind.__name__} objects, got {type(b).__name__}")
+        if b.system is not system:
+            raise ValueError(f"{who}: barrier '{b.name}' was built for another system")
+    return out
+

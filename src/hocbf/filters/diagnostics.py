@@ -1,0 +1,98 @@
+"""Typed diagnostics: named entries of one vector a filter's step Function outputs.
+
+Every entry has a fixed shape and kind, so a filter's ``info`` has the same keys, types and
+shapes at every step (see the table in docs/diagnostics.md):
+
+* ``float``: float (shape ()) or float64 ndarray;
+* ``bool``: bool or bool ndarray (stored as 0/1);
+* ``int``: int (shape () only);
+* ``code``: str or ndarray of str, stored as an index into the entry's ``names``
+  (-1 is the empty string: "does not apply at this step").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+KINDS = ("float", "bool", "int", "code")
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    start: int
+    size: int
+    kind: str
+    scalar: bool
+    names: tuple[str, ...] = ()
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.start, self.start + self.size)
+
+
+class Diagnostics:
+    """Layout of a diagnostics vector; ``add`` while building, ``decode`` per step."""
+
+    def __init__(self) -> None:
+        self.entries: dict[str, Entry] = {}
+        self._exprs: list[ca.SX] = []
+        self.size = 0
+
+    def add(
+        self,
+        name: str,
+        expr: Any,
+        kind: str = "float",
+        names: tuple[str, ...] = (),
+        scalar: bool = False,
+    ) -> None:
+        """Append ``expr`` (SX, any shape; flattened) under ``name``.
+
+        ``scalar`` makes a one-entry value a Python scalar in ``info`` (else an array).
+        """
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        if name in self.entries:
+            raise ValueError(f"diagnostic {name!r} added twice")
+        col = ca.vec(ca.SX(expr))
+        if scalar and col.numel() != 1:
+            raise ValueError(f"diagnostic {name!r}: a scalar needs one entry, got {col.numel()}")
+        self.entries[name] = Entry(name, self.size, col.numel(), kind, scalar, tuple(names))
+        self._exprs.append(col)
+        self.size += col.numel()
+
+    def vector(self) -> ca.SX:
+        return ca.vertcat(*self._exprs) if self._exprs else ca.SX(0, 1)
+
+    def decode(self, values: np.ndarray) -> dict[str, Any]:
+        """The ``info`` entries of one step from its (size,) diagnostics vector."""
+        out: dict[str, Any] = {}
+        for e in self.entries.values():
+            v = values[e.start : e.start + e.size]
+            out[e.name] = _typed(e, v[0] if e.scalar else v)
+        return out
+
+    def decode_rows(self, values: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-step arrays from an (L, size) block of diagnostics rows (a rollout chunk)."""
+        out: dict[str, np.ndarray] = {}
+        for e in self.entries.values():
+            v = values[:, e.start : e.start + e.size]
+            out[e.name] = _typed(e, v[:, 0] if e.scalar else v)
+        return out
+
+
+def _typed(e: Entry, v: Any) -> Any:
+    if e.kind == "float":
+        return float(v) if np.ndim(v) == 0 else np.array(v, dtype=float)
+    if e.kind == "bool":
+        return bool(v > 0.5) if np.ndim(v) == 0 else np.asarray(v) > 0.5
+    if e.kind == "int":
+        return int(v) if np.ndim(v) == 0 else np.asarray(v).astype(int)
+    table = np.array(("", *e.names), dtype=object)  # code -1 -> ""
+    idx = np.asarray(v).astype(int) + 1
+    return str(table[idx]) if np.ndim(v) == 0 else table[idx].astype(str)

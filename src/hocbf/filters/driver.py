@@ -1,0 +1,161 @@
+"""The numeric driver of a filter's step Function: one control step on fixed buffers.
+
+The step Function (C code or CasADi's VM) writes the QP straight into a
+:class:`~hocbf.qp.fast.PreparedQP`; DAQP solves it and a compiled residual checks the
+point. Every outcome but a verified optimum goes through :func:`hocbf.qp.solve.verify`
+(certificates) and :func:`interpret` (policy and fallback), exactly as ``solve_qp``.
+Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hocbf.core.compiled import CompiledFunction, CompileMode
+from hocbf.core.symbolic import as_vector
+from hocbf.errors import InfeasibleQPError, NonFiniteInputError
+from hocbf.filters.result import FilterResult, OnInfeasible
+from hocbf.filters.step import FilterStep
+from hocbf.qp import QP, QPSolution, QPStatus, closest_least_violation, solve_qp
+from hocbf.qp.fast import PreparedQP
+from hocbf.qp.solve import OPTIMAL_REASON
+
+NOT_ACTIVE_REASON = "no QP at this step: no activation set holds the state (u = clip(u_nom))"
+
+
+class StepDriver:
+    """Buffers, compiled step and prepared QP of one filter (not re-entrant).
+
+    Args:
+        step: the filter's :class:`FilterStep`.
+        bounds: its :class:`~hocbf.core.bounds.InputBounds` (read per step if time-varying).
+        settings: the filter's live settings array, used as the step's ``s`` buffer.
+        solver: QP backend; ``"daqp"`` runs on the prepared buffers.
+        mode: how the step Function is evaluated.
+    """
+
+    def __init__(
+        self, step: FilterStep, bounds: Any, settings: np.ndarray, solver: str, mode: CompileMode
+    ) -> None:
+        self.step, self.bounds, self.solver = step, bounds, solver
+        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names)
+        outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
+        self.fn = CompiledFunction(step.function, mode, inputs=(None,) * 8 + (settings,),
+                                   outputs=outputs)  # fmt: skip
+        (self.t, self.x, self.u_nom, self.lower, self.upper, *self.rates, self.p, _) = (
+            self.fn.inputs
+        )
+        self.mode, self.u_pass, self.flags, self.diag = self.fn.outputs[5:]
+        self.post = None
+        if step.post_diagnostics.size:
+            self.post = CompiledFunction(step.post_function, "vm", inputs=(*self.fn.inputs, None))
+        self.varying = bounds.is_time_varying
+        if not self.varying:
+            self._write_bounds(0.0)
+
+    @property
+    def compiled(self) -> bool:
+        return self.fn.compiled
+
+    def _write_bounds(self, t: float) -> None:
+        self.lower[:], self.upper[:] = self.bounds.at(t)
+        self.rates[0][:], self.rates[1][:] = self.bounds.rate(t)
+
+    def evaluate(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None) -> None:
+        """Write the step's inputs and evaluate it (the QP is then in ``self.qp``)."""
+        _write_finite(self.x, x, "x")
+        _write_finite(self.u_nom, u_nom, "u_nom")
+        self.t[0] = t
+        if self.varying:
+            self._write_bounds(t)
+        if p is not None:
+            self.p[:] = p
+        self.fn.evaluate()
+
+    def solve(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None,
+              policy: OnInfeasible) -> FilterResult:  # fmt: skip
+        """One control step: u (q,), the verified status and the filter's info."""
+        self.evaluate(t, x, u_nom, p)
+        info = self.step.diagnostics.decode(self.diag)
+        q = self.step.q
+        if self.mode[0] < 0.5:
+            z = np.concatenate([self.u_pass, np.zeros(self.step.nz - q)])
+            status = QPStatus.NOT_ACTIVE
+            info.update(qp_status=status, solver_reason=NOT_ACTIVE_REASON, residual=math.nan,
+                        fallback=False, worst_violation=0.0)  # fmt: skip
+        elif self.flags[1] < 0.5:
+            z, status = self._non_finite(info)
+        else:
+            z, status = self._solve_qp(policy, info)
+        if self.flags[0] > 0.5:  # Type-2 overlap: the QP's own status stays in qp_status
+            status = QPStatus.OVERLAP
+        if self.post is not None:
+            self.post.inputs[-1][:] = z
+            self.post.evaluate()
+            info.update(self.step.post_diagnostics.decode(self.post.outputs[0]))
+        return FilterResult(z[:q].copy(), status, info)
+
+    def _solve_qp(self, policy: OnInfeasible, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
+        qp = self.qp
+        if self.solver == "daqp":
+            z = qp.solve_point()
+            if z is not None:
+                info.update(qp_status=QPStatus.OPTIMAL, solver_reason=OPTIMAL_REASON,
+                            residual=qp.residual, fallback=False, worst_violation=0.0)  # fmt: skip
+                return z, QPStatus.OPTIMAL
+            snapshot, solution = qp.snapshot(), qp.solution()
+        else:
+            snapshot = qp.snapshot()
+            solution = solve_qp(snapshot, self.solver)
+        return interpret(snapshot, solution, policy, info)
+
+    def _non_finite(self, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
+        """FAILED naming the non-finite rows; the fallback drops them (documented)."""
+        qp = self.qp.snapshot()
+        bad = ~(np.isfinite(qp.A).all(axis=1) & np.isfinite(qp.c))
+        names = [qp.row_label(i) for i in np.flatnonzero(bad)]
+        what = ", ".join(names) if names else "the cost (H or f)"
+        reason = f"non-finite QP data in {what}: the step's terms are NaN or inf at this state"
+        keep = ~bad
+        finite = QP(qp.H, np.nan_to_num(qp.q), qp.A[keep], qp.c[keep], qp.lower, qp.upper,
+                    tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k))  # fmt: skip
+        z, worst = closest_least_violation(finite)
+        info.update(qp_status=QPStatus.FAILED, solver_reason=reason, residual=math.nan,
+                    fallback=True, worst_violation=float(worst))  # fmt: skip
+        return z, QPStatus.FAILED
+
+
+def interpret(
+    qp: QP, solution: QPSolution, policy: OnInfeasible, info: dict[str, Any]
+) -> tuple[np.ndarray, QPStatus]:
+    """The point to apply and the status of a verified QP answer, under the policy.
+
+    Fills info's common entries (qp_status, solver_reason, residual, fallback,
+    worst_violation); raises :class:`InfeasibleQPError` for a certified infeasible QP
+    under ``OnInfeasible.RAISE``; otherwise an unsolved QP gets the least-violation input.
+    """
+    info.update(qp_status=solution.status, solver_reason=solution.reason)
+    if solution.status is QPStatus.OPTIMAL and solution.u is not None:
+        # The residual is verified <= PRIMAL_TOL; clipping removes only that round-off.
+        z = np.clip(solution.u, qp.lower, qp.upper)
+        info.update(residual=solution.residual, fallback=False, worst_violation=0.0)
+        return z, QPStatus.OPTIMAL
+    if policy is OnInfeasible.RAISE and solution.status is QPStatus.INFEASIBLE:
+        raise InfeasibleQPError(
+            f"safety-filter QP is infeasible (certified): {solution.reason}", qp, solution
+        )
+    z, worst = closest_least_violation(qp)
+    info.update(residual=math.nan, fallback=True, worst_violation=float(worst))
+    return z, solution.status
+
+
+def _write_finite(buffer: np.ndarray, value: Any, what: str) -> None:
+    if type(value) is np.ndarray and value.shape == buffer.shape:
+        buffer[:] = value
+    else:
+        buffer[:] = as_vector(value, buffer.shape[0], what)
+    if not math.isfinite(buffer.sum()):
+        raise NonFiniteInputError(f"{what} must be finite, got {buffer.tolist()}")

@@ -1,0 +1,284 @@
+"""Assembling a filter's per-step QP from terms into one CasADi Function (docs/architecture.md).
+
+A filter states its terms once, in CasADi: cost, HOCBF rows, feasibility rows, extra
+decision variables, activation masks and diagnostics. :class:`QPBuilder` collects them in
+the step's input symbols (:class:`StepInputs`) and :meth:`QPBuilder.build` turns them into
+a :class:`FilterStep`: the step Function every driver runs (numeric step, compiled rollout,
+C export) and the layouts to read its outputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hocbf.core.barrier import HOCBF, function_name
+from hocbf.errors import DimensionError
+from hocbf.filters.diagnostics import Diagnostics
+
+STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
+STEP_OUTPUTS = ("H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "diag")
+# SX expansion repeats shared terms (Remark 2 candidates, Type-2 sub-filters): common
+# subexpression elimination folds them, so the C code and the VM evaluate each once.
+FUNCTION_OPTIONS = {"cse": True}
+
+
+@dataclass(frozen=True)
+class StepInputs:
+    """The symbols of the step Function's inputs (n states, q inputs)."""
+
+    t: ca.SX
+    x: ca.SX
+    u_nom: ca.SX
+    lower: ca.SX
+    upper: ca.SX
+    lower_rate: ca.SX
+    upper_rate: ca.SX
+
+    @classmethod
+    def make(cls, n: int, q: int) -> StepInputs:
+        sym = ca.SX.sym
+        return cls(
+            sym("t"), sym("x", n), sym("u_nom", q), sym("u_min", q), sym("u_max", q),
+            sym("u_min_dot", q), sym("u_max_dot", q),
+        )  # fmt: skip
+
+    @property
+    def box(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        return self.lower, self.upper, self.lower_rate, self.upper_rate
+
+
+@dataclass(frozen=True)
+class ParamBlock:
+    """Where a barrier's runtime parameters sit in the step's input ``p``."""
+
+    name: str
+    start: int
+    size: int
+
+
+@dataclass(frozen=True)
+class Setting:
+    """A live setting: one entry of the step's input ``s`` (e.g. k_F0 of a barrier)."""
+
+    name: str
+    index: int
+    default: float
+
+
+@dataclass(frozen=True)
+class FilterStep:
+    """A filter's step Function and the layouts of its inputs and outputs.
+
+    Attributes:
+        function: (t, x, u_nom, lower, upper, lower_rate, upper_rate, p, s) ->
+            (H, f, At, blower, bupper, mode, u_pass, flags, diag), see docs/architecture.md.
+        post_function: (the same inputs, z (nz)) -> post diagnostics of a solution z.
+        diagnostics, post_diagnostics: layouts of ``diag`` and of the post output.
+        n, q, nz, k: states, inputs, decision variables (u and extra), rows.
+        params: the parameter blocks of ``p`` in order; settings: the entries of ``s``.
+        row_names: k labels.
+    """
+
+    function: ca.Function
+    post_function: ca.Function
+    diagnostics: Diagnostics
+    post_diagnostics: Diagnostics
+    n: int
+    q: int
+    nz: int
+    k: int
+    params: tuple[ParamBlock, ...]
+    settings: tuple[Setting, ...]
+    row_names: tuple[str, ...]
+
+    @property
+    def n_params(self) -> int:
+        return sum(b.size for b in self.params)
+
+
+@dataclass
+class _Row:
+    a: ca.SX  # (1, q)
+    c: ca.SX
+    name: str
+    w: dict[int, ca.SX]  # offset into w -> coefficient
+    active: ca.SX | None
+
+
+@dataclass
+class _PerBarrier:
+    kind: str
+    names: tuple[str, ...]
+    masked: bool
+    scalar_if_one: bool
+    parts: list[ca.SX] = field(default_factory=list)
+
+
+class QPBuilder:
+    """Collects the terms of one step's QP over z = (u, w) in the symbols ``sym``.
+
+    ``mask``: while set (by a combinator such as Type-2), added rows hold only where it is
+    1 (else ``0 z >= -inf``) and masked per-barrier diagnostics read NaN / False / "".
+    """
+
+    def __init__(self, name: str, n: int, q: int, weight: np.ndarray) -> None:
+        self.name, self.n, self.q = name, n, q
+        self.sym = StepInputs.make(n, q)
+        self.weight = weight
+        self.mask: ca.SX | None = None
+        self.mode: ca.SX = ca.SX(1.0)
+        self.overlap: ca.SX = ca.SX(0.0)
+        self.diag = Diagnostics()
+        self._rows: list[_Row] = []
+        self._w: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._nw = 0
+        self._params: dict[str, tuple[ParamBlock, ca.SX]] = {}
+        self._settings: list[tuple[Setting, ca.SX]] = []
+        self._per_barrier: dict[str, _PerBarrier] = {}
+        self._post: list[tuple[str, str, Callable[[ca.SX], Any], bool]] = []
+
+    # -- inputs --------------------------------------------------------------------------
+    def params(self, name: str, size: int) -> ca.SX:
+        """The (size,) block of ``p`` owned by barrier ``name`` (allocated on first use)."""
+        if size == 0:
+            return ca.SX(0, 1)
+        hit = self._params.get(name)
+        if hit is not None:
+            if hit[0].size != size:
+                raise DimensionError(
+                    f"two barriers named {name!r} have {hit[0].size} and {size} parameters; "
+                    "give parameterised barriers distinct names"
+                )
+            return hit[1]
+        start = sum(b.size for b, _ in self._params.values())
+        symbol = ca.SX.sym(f"p_{name}", size)
+        self._params[name] = (ParamBlock(name, start, size), symbol)
+        return symbol
+
+    def barrier_args(self, barrier: HOCBF, owner: str | None = None) -> tuple[Any, ca.SX, ca.SX]:
+        """(t, x, p) to call ``barrier``'s Functions with; ``owner`` names the barrier whose
+        parameter block it shares (an energy barrier reads its position barrier's)."""
+        p = self.params(owner or barrier.name, barrier.n_params)
+        return self.sym.t, self.sym.x, p
+
+    def setting(self, name: str, default: float) -> ca.SX:
+        """A live setting's symbol (an entry of ``s``), ``default`` its initial value."""
+        symbol = ca.SX.sym(name)
+        self._settings.append((Setting(name, len(self._settings), float(default)), symbol))
+        return symbol
+
+    def settings_since(self, count: int) -> dict[str, int]:
+        """Name -> index in ``s`` of the settings added after the first ``count``."""
+        return {s.name: s.index for s, _ in self._settings[count:]}
+
+    @property
+    def n_settings(self) -> int:
+        return len(self._settings)
+
+    # -- terms ---------------------------------------------------------------------------
+    def add_variables(
+        self, size: int, lower: Any, upper: Any, weight: Any, linear: Any
+    ) -> int:
+        """Extra decision variables w (size,): bounds, Hessian diagonal, linear cost.
+        Returns their offset in w (z = (u, w))."""
+        offset = self._nw
+        arrays = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
+                  for v in (lower, upper, weight, linear)]  # fmt: skip
+        self._w.append((offset, *arrays))
+        self._nw += size
+        return offset
+
+    def add_row(self, a: ca.SX, c: ca.SX, name: str, w: dict[int, Any] | None = None) -> None:
+        """The row ``a @ u + sum_j w_coef_j w_j >= c`` (a (q,) or (1, q))."""
+        a = ca.reshape(ca.SX(a), 1, self.q)
+        coefs = {j: ca.SX(v) for j, v in (w or {}).items()}
+        self._rows.append(_Row(a, ca.SX(c), name, coefs, self.mask))
+
+    def per_barrier(
+        self, key: str, expr: Any, kind: str = "float", names: tuple[str, ...] = (),
+        masked: bool = True, scalar_if_one: bool = False,
+    ) -> None:  # fmt: skip
+        """Append one barrier's entries of diagnostic ``key`` (concatenated over barriers).
+
+        ``scalar_if_one``: a filter with one barrier reports a plain scalar (else (N,)).
+        """
+        expr = ca.vec(ca.SX(expr))
+        entry = self._per_barrier.setdefault(key, _PerBarrier(kind, names, masked, scalar_if_one))
+        if self.mask is not None and entry.masked:
+            fill = {"float": float("nan"), "bool": 0.0, "int": -1.0, "code": -1.0}[kind]
+            expr = ca.if_else(self.mask, expr, fill * ca.DM.ones(expr.shape))
+        entry.parts.append(expr)
+
+    def post(self, name: str, kind: str, fn: Callable[[ca.SX], Any], scalar: bool = False) -> None:
+        """A diagnostic of the solution: ``fn(z)`` with z the (nz,) SX decision vector."""
+        self._post.append((name, kind, fn, scalar))
+
+    # -- the Function ---------------------------------------------------------------------
+    def build(self) -> FilterStep:
+        sym, q = self.sym, self.q
+        nz, k = q + self._nw, len(self._rows)
+        H = ca.DM.zeros(nz, nz)
+        H[:q, :q] = self.weight
+        f = ca.SX.zeros(nz, 1)
+        f[:q] = -ca.mtimes(ca.DM(self.weight), sym.u_nom)
+        zlo, zhi = ca.SX(sym.lower), ca.SX(sym.upper)
+        w_lo, w_hi = ca.DM.zeros(self._nw), ca.DM.zeros(self._nw)
+        for offset, lo, hi, weight, linear in self._w:
+            sl = slice(q + offset, q + offset + lo.size)
+            for j in range(lo.size):
+                H[q + offset + j, q + offset + j] = weight[j]
+            f[sl] = ca.DM(linear)
+            w_lo[offset : offset + lo.size] = lo
+            w_hi[offset : offset + hi.size] = hi
+        zlo, zhi = ca.vertcat(zlo, w_lo), ca.vertcat(zhi, w_hi)
+        A = ca.SX.zeros(k, nz)
+        c = ca.SX.zeros(k, 1)
+        finite = [ca.fabs(f) < ca.inf]
+        for i, row in enumerate(self._rows):
+            a_full = ca.horzcat(row.a, ca.SX.zeros(1, self._nw))
+            for j, coef in row.w.items():
+                a_full[0, q + j] = coef
+            ok = ca.vertcat(ca.vec(ca.fabs(a_full) < ca.inf), ca.fabs(row.c) < ca.inf)
+            if row.active is None:
+                A[i, :], c[i] = a_full, row.c
+                finite.append(ok)
+            else:
+                A[i, :] = ca.if_else(row.active, a_full, ca.SX.zeros(1, nz))
+                c[i] = ca.if_else(row.active, row.c, -ca.inf)
+                finite.append(ca.if_else(row.active, ok, ca.DM.ones(ok.shape)))
+        all_finite = ca.mmin(ca.vertcat(*finite))
+        u_pass = ca.fmin(ca.fmax(sym.u_nom, sym.lower), sym.upper)
+        for key, entry in self._per_barrier.items():
+            value = ca.vertcat(*entry.parts)
+            scalar = entry.scalar_if_one and value.numel() == 1
+            self.diag.add(key, value, entry.kind, entry.names, scalar=scalar)
+        p_blocks = [b for b, _ in self._params.values()]
+        p = ca.vertcat(*(s for _, s in self._params.values())) if p_blocks else ca.SX(0, 1)
+        settings = [s for s, _ in self._settings]
+        s = ca.vertcat(*(x for _, x in self._settings)) if settings else ca.SX(0, 1)
+        inputs = [sym.t, sym.x, sym.u_nom, *sym.box, p, s]
+        outputs = [
+            ca.SX(H), f, A.T, ca.vertcat(zlo, c), ca.vertcat(zhi, ca.inf * ca.DM.ones(k)),
+            self.mode, u_pass, ca.vertcat(self.overlap, all_finite), self.diag.vector(),
+        ]  # fmt: skip
+        function = ca.Function(
+            function_name(self.name, "step"), inputs, outputs, list(STEP_INPUTS),
+            list(STEP_OUTPUTS), FUNCTION_OPTIONS,
+        )  # fmt: skip
+        z = ca.SX.sym("z", nz)
+        post = Diagnostics()
+        for name, kind, fn, scalar in self._post:
+            post.add(name, fn(z), kind, scalar=scalar)
+        post_function = ca.Function(
+            function_name(self.name, "post"), [*inputs, z], [post.vector()],
+            [*STEP_INPUTS, "z"], ["post"], FUNCTION_OPTIONS,
+        )  # fmt: skip
+        return FilterStep(
+            function, post_function, self.diag, post, self.n, q, nz, k, tuple(p_blocks),
+            tuple(settings), tuple(r.name for r in self._rows),
+        )  # fmt: skip
