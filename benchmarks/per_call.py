@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 import hocbf
-from hocbf.filters.hocbf_filter import interpret
+from hocbf.filters.driver import interpret
 from hocbf.models import PlanarArm3, disc_obstacle, double_integrator
 from hocbf.qp import solve_qp
 
@@ -32,11 +32,8 @@ def general(flt):
     """The filter's step without the compiled path."""
 
     def step(t, x, u):
-        if isinstance(flt, hocbf.FeasibilityGuaranteedFilter):
-            qp, info = flt._step(t, x, u)
-        else:
-            qp, info = flt.build_qp(t, x, u), {}
-        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, info)
+        return interpret(flt.build_qp(t, x, u), solve_qp(flt.build_qp(t, x, u), "daqp"),
+                         flt.on_infeasible, {})
 
     return step
 

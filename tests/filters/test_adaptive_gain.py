@@ -1,11 +1,10 @@
 """The closed-form k_F of QP (22) against a brute-force 1-D search over k_F."""
 
+import casadi as ca
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import casadi as ca
 
 from hocbf.filters.adaptive_gain import K_F_RULES, adaptive_k_F_expr
 

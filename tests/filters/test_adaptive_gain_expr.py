@@ -4,7 +4,6 @@ import casadi as ca
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from oracles import adaptive_k_F
 
 from hocbf.filters.adaptive_gain import RULES, adaptive_k_F_expr

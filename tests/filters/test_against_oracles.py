@@ -119,7 +119,9 @@ def test_weighted_cost_equals_the_oracle():
 def test_infinite_box_and_infeasible_steps_are_verified():
     free = hocbf.HOCBFFilter(DI, BARRIERS, hocbf.InputBounds([-np.inf] * 2, [np.inf] * 2))
     x = np.array([0.3, 0.0, 1.75, 0.0])
-    assert_step(free.solve(0.0, x, [0.0, 0.0]), plain_qp(BARRIERS, free.bounds, 0.0, x, np.zeros(2)))
+    assert_step(
+        free.solve(0.0, x, [0.0, 0.0]), plain_qp(BARRIERS, free.bounds, 0.0, x, np.zeros(2))
+    )
     boxed = hocbf.HOCBFFilter(DI, BARRIERS[0], BOX)
     res = boxed.solve(0.0, x, [0.0, 0.0])
     assert res.status is QPStatus.INFEASIBLE and res.info["fallback"]

@@ -6,9 +6,9 @@ import pytest
 
 import hocbf
 from hocbf import NotCompilableError, QPStatus, rollout, rollout_batch, simulate
+from hocbf.filters.type2_filter import symbolic_activation
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
 from hocbf.scenarios.registry import get_scenario
-from hocbf.filters.type2_filter import symbolic_activation
 
 STATE_TOL = 1e-8
 

@@ -82,25 +82,26 @@ def test_batched_rows_equal_the_simulate_rows(tmp_path):
         assert_close_metrics(got_metrics, want_metrics, key)
 
 
-def test_auto_runs_methods_without_a_compiled_form_with_simulate(tmp_path):
+def test_auto_batches_the_baselines_now_that_they_compile(tmp_path):
     spec = {**X0_ONLY, "n_rollouts": 2, "methods": ["slack", "unfiltered"], "engine": "auto"}
     spec["parameters"] = {**X0_ONLY["parameters"], "duration": 0.1}
     tasks = list(plan_tasks(parse_spec(spec), pending_tasks(parse_spec(spec), set())))
-    slack = [t for t in tasks if isinstance(t, RolloutTask)]
-    assert [(t.method, t.engine) for t in slack] == [("slack", Engine.SIMULATE)] * 2
-    (batch,) = [t for t in tasks if isinstance(t, BatchTask)]
-    assert (batch.method, len(batch.members)) == ("unfiltered", 2)
+    assert sorted((t.method, len(t.members)) for t in tasks if isinstance(t, BatchTask)) == [
+        ("slack", 2),
+        ("unfiltered", 2),
+    ]
     rows = run(spec, tmp_path / "s.sqlite")
     engines = {m: r["metrics"]["engine"] for (_, m), r in rows.items()}
-    assert engines == {"slack": "simulate", "unfiltered": "rollout_batch"}
+    assert engines == {"slack": "rollout_batch", "unfiltered": "rollout_batch"}
     assert all(r["status"] == "ok" for r in rows.values())
 
 
-def test_engine_rollout_refuses_a_method_without_a_compiled_form(tmp_path):
+def test_engine_rollout_runs_the_optimal_decay_baseline(tmp_path):
     spec = {**X0_ONLY, "n_rollouts": 2, "methods": ["optimal_decay"], "engine": "rollout"}
-    with pytest.raises(StudySpecError, match=r"engine = \"rollout\": method 'optimal_decay'"):
-        run(spec, tmp_path / "s.sqlite")
-    assert rows_of(tmp_path / "s.sqlite") == {}
+    spec["parameters"] = {**X0_ONLY["parameters"], "duration": 0.1}
+    rows = run(spec, tmp_path / "s.sqlite")
+    assert {r["metrics"]["engine"] for r in rows.values()} <= {"rollout", "rollout_batch"}
+    assert all(r["status"] == "ok" for r in rows.values())
 
 
 def test_only_rollouts_that_share_every_other_input_are_batched():

@@ -16,8 +16,9 @@ import numpy as np
 
 from hocbf.bench import reference
 from hocbf.bench.problems import Problem
+from hocbf.filters.driver import interpret
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
-from hocbf.filters.hocbf_filter import HOCBFFilter, interpret
+from hocbf.filters.hocbf_filter import HOCBFFilter
 from hocbf.filters.type2_filter import Type2Filter
 from hocbf.qp import solve_qp
 
@@ -93,8 +94,7 @@ def general_plain(p: Problem) -> Step:
 
     def run(t: float, x: np.ndarray, u_nom: np.ndarray):
         qp = flt.build_qp(t, x, u_nom)
-        info = {"b": np.array([b.value(x) for b in flt.barriers])}
-        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, info)
+        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
 
     return run
 
@@ -103,8 +103,8 @@ def general_feasibility(p: Problem) -> Step:
     flt = feasibility(p)
 
     def run(t: float, x: np.ndarray, u_nom: np.ndarray):
-        qp, info = flt._step(t, x, u_nom)
-        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, info)
+        qp = flt.build_qp(t, x, u_nom)
+        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
 
     return run
 

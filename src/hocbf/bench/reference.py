@@ -16,7 +16,6 @@ from collections.abc import Callable
 import numpy as np
 
 from hocbf.bench.problems import DI_DISCS, DI_GAINS, DI_U, Problem
-from hocbf.filters.adaptive_gain import adaptive_k_F
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 
 Rows = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -41,16 +40,18 @@ def di_plain_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def di_fg_rows(x: np.ndarray, k_F0: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """QP (20) rows of the first disc, with b_F of eq. (18) for |u_i| <= U, by hand."""
+    """QP (20) rows of the first disc, with b_F of eq. (18) for |u_i| <= U, by hand.
+
+    A timing baseline (what a user would write in NumPy), with the fixed gain k_F = k_F0:
+    the library's rows are checked against independent oracles in the tests, not here.
+    """
     (center, _), (k1, k2), U = DI_DISCS[0], DI_GAINS, DI_U
     A, c = di_plain_rows(x)
     d, v = x[:2] - np.asarray(center), x[2:]
     b_F = -c[0] + U * np.abs(A[0]).sum()
     Lf = 2 * (k1 + k2) * v @ v + 2 * k1 * k2 * d @ v + 2 * U * np.sign(d) @ v
     Lg = 4 * v + 2 * (k1 + k2) * d
-    lo, hi = -U * np.ones(2), U * np.ones(2)
-    k_F = adaptive_k_F(k_F0, b_F, Lf, Lg, A[0], -c[0], lo, hi).k_F if b_F > 0 else k_F0
-    return np.vstack([A, Lg]), np.array([c[0], -(Lf + k_F * b_F)])
+    return np.vstack([A, Lg]), np.array([c[0], -(Lf + k_F0 * b_F)])
 
 
 def casadi_plain_rows(problem: Problem) -> Rows:
@@ -64,20 +65,12 @@ def casadi_plain_rows(problem: Problem) -> Rows:
 
 
 def casadi_fg_rows(flt: FeasibilityGuaranteedFilter) -> Rows:
-    """QP (20) rows from the filter's symbolic terms called the ordinary CasADi way."""
-    lo, hi = flt.bounds.at(0.0)
-    zero, ones = np.zeros(lo.size), np.ones(flt.feasibility.source.relative_degree)
+    """QP (20) rows from the filter's step Function called the ordinary CasADi way
+    (NumPy arguments, a QP copy per call): the general path the prepared buffers avoid."""
 
     def rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        terms = flt._terms(x, ones, lo, hi, zero, zero)
-        a, c, b_F_, drift_, Lg = (np.asarray(v, dtype=float).reshape(-1) for v in terms[:5])
-        b_F, drift = float(b_F_[0]), float(drift_[0])
-        if b_F > 0:
-            aF = float(flt.alpha_F(b_F))
-            k_F = adaptive_k_F(flt.k_F0, aF, drift, Lg, a, -c[0], lo, hi).k_F
-        else:
-            k_F = flt.k_F0
-        return np.vstack([a, Lg]), np.array([c[0], -(drift + k_F * flt.alpha_F(b_F))])
+        qp = flt.build_qp(0.0, x, np.zeros(flt.system.n_controls))
+        return qp.A, qp.c
 
     return rows
 

@@ -19,8 +19,9 @@ from hocbf.bench.timing import summary_us, time_calls
 from hocbf.core.barrier import HOCBF
 from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear
+from hocbf.filters.driver import interpret
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
-from hocbf.filters.hocbf_filter import HOCBFFilter, interpret
+from hocbf.filters.hocbf_filter import HOCBFFilter
 from hocbf.models import disc_obstacle, double_integrator
 from hocbf.qp import solve_qp
 

@@ -86,9 +86,13 @@ class HOCBF:
         if not isinstance(name, str) or not name:
             raise TypeError(f"HOCBF: name must be a non-empty string, got {name!r}")
         if isinstance(n_params, bool) or int(n_params) != n_params or n_params < 0:
-            raise DimensionError(f"HOCBF '{name}': n_params must be an integer >= 0, got {n_params!r}")
+            raise DimensionError(
+                f"HOCBF '{name}': n_params must be an integer >= 0, got {n_params!r}"
+            )
         if not isinstance(time_varying, bool):
-            raise TypeError(f"HOCBF '{name}': time_varying must be True or False, got {time_varying!r}")
+            raise TypeError(
+                f"HOCBF '{name}': time_varying must be True or False, got {time_varying!r}"
+            )
         self.system, self.name = system, name
         self.n_params, self.time_varying = int(n_params), time_varying
         x = system.x
@@ -127,9 +131,7 @@ class HOCBF:
         inputs = [self.t, x, self.p]
         self.value_function = ca.Function(function_name(name, "b"), inputs, [b])
         inputs = [*inputs, self.delta]
-        self.psi_function = ca.Function(
-            function_name(name, "psi"), inputs, [ca.vertcat(*psi)]
-        )
+        self.psi_function = ca.Function(function_name(name, "psi"), inputs, [ca.vertcat(*psi)])
         self.constraint_function = ca.Function(
             function_name(name, "constraint"), inputs, [self.a_expr, self.c_expr]
         )
@@ -202,6 +204,21 @@ class HOCBF:
         d = self._ones if delta is None else as_vector(delta, self.relative_degree, "delta")
         out = self.psi_function(*self._args(x, t, params), d)
         return np.asarray(out, dtype=float).reshape(-1)
+
+    def psi_samples(self, X: Any, t: Any = 0.0, params: Any = None) -> np.ndarray:
+        """The chain at N states at once: X (N, n), t scalar or (N,), params (n_params,)
+        or (N, n_params) -> (N, m) (delta = ones)."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.system.n_states:
+            raise DimensionError(f"X must have shape (N, {self.system.n_states}), got {X.shape}")
+        N = X.shape[0]
+        T = np.broadcast_to(np.asarray(t, dtype=float).reshape(-1), (N,))
+        P = np.zeros((N, self.n_params))
+        if params is not None:
+            P[:] = np.asarray(params, dtype=float)
+        fn = self.psi_function.map(N)
+        out = fn(T[None, :], X.T, P.T, np.ones((self.relative_degree, N)))
+        return np.asarray(out, dtype=float).reshape(self.relative_degree, N).T
 
     def constraint(
         self, x: Any, t: float = 0.0, params: Any = None, delta: Any = None

@@ -77,7 +77,9 @@ def check_class_k(alpha: Any, name: str) -> Any:
     finite and strictly increasing on 41 points in [-10, 10].
     """
     if not callable(alpha):
-        raise TypeError(f"{name} must be a class-K function (e.g. hocbf.Linear(1.0)), got {alpha!r}")
+        raise TypeError(
+            f"{name} must be a class-K function (e.g. hocbf.Linear(1.0)), got {alpha!r}"
+        )
     try:
         values = np.array([float(alpha(s)) for s in _GRID])
         sym = alpha(ca.SX.sym("s"))

@@ -219,7 +219,9 @@ def checked_weight(weight: Any, q: int) -> np.ndarray:
     if not np.allclose(W, W.T, rtol=1e-12, atol=0.0):
         raise ValueError(f"weight must be symmetric, got {W.tolist()}")
     if np.linalg.eigvalsh(W).min() <= 0:
-        raise ValueError(f"weight must be positive definite, got eigenvalues {np.linalg.eigvalsh(W)}")
+        raise ValueError(
+            f"weight must be positive definite, got eigenvalues {np.linalg.eigvalsh(W)}"
+        )
     return W
 
 
@@ -255,8 +257,9 @@ def checked_barriers(barriers: Any, system: ControlAffineSystem, who: str, kind:
         raise ValueError(f"{who} needs at least one barrier")
     for b in out:
         if not isinstance(b, kind):
-            raise TypeError(f"{who}: barriers must be {kind.__name__} objects, got {type(b).__name__}")
+            raise TypeError(
+                f"{who}: barriers must be {kind.__name__} objects, got {type(b).__name__}"
+            )
         if b.system is not system:
             raise ValueError(f"{who}: barrier '{b.name}' was built for another system")
     return out
-

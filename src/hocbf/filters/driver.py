@@ -106,15 +106,14 @@ class StepDriver:
                 info.update(qp_status=QPStatus.OPTIMAL, solver_reason=OPTIMAL_REASON,
                             residual=qp.residual, fallback=False, worst_violation=0.0)  # fmt: skip
                 return z, QPStatus.OPTIMAL
-            snapshot, solution = qp.snapshot(), qp.solution()
-        else:
-            snapshot = qp.snapshot()
-            solution = solve_qp(snapshot, self.solver)
-        return interpret(snapshot, solution, policy, info)
+        # verified again from a copy without the switched-off rows (c = -inf: inactive
+        # Type-2 sub-filters), which no certificate or fallback needs to see
+        snapshot = binding_rows(qp.snapshot())
+        return interpret(snapshot, solve_qp(snapshot, self.solver), policy, info)
 
     def _non_finite(self, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
         """FAILED naming the non-finite rows; the fallback drops them (documented)."""
-        qp = self.qp.snapshot()
+        qp = binding_rows(self.qp.snapshot())
         bad = ~(np.isfinite(qp.A).all(axis=1) & np.isfinite(qp.c))
         names = [qp.row_label(i) for i in np.flatnonzero(bad)]
         what = ", ".join(names) if names else "the cost (H or f)"
@@ -126,6 +125,15 @@ class StepDriver:
         info.update(qp_status=QPStatus.FAILED, solver_reason=reason, residual=math.nan,
                     fallback=True, worst_violation=float(worst))  # fmt: skip
         return z, QPStatus.FAILED
+
+
+def binding_rows(qp: QP) -> QP:
+    """``qp`` without its rows ``a z >= -inf`` (never violated)."""
+    keep = ~np.isneginf(qp.c)
+    if keep.all():
+        return qp
+    names = tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k) if qp.row_names else ()
+    return QP(qp.H, qp.q, np.ascontiguousarray(qp.A[keep]), qp.c[keep], qp.lower, qp.upper, names)
 
 
 def interpret(

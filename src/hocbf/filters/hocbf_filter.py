@@ -71,4 +71,5 @@ class HOCBFFilter(SafetyFilter):
 
     def __repr__(self) -> str:
         extra = f", clf={self.clf!r}" if self.clf is not None else ""
-        return f"HOCBFFilter(barriers={[b.name for b in self.barriers]}, solver={self.solver!r}{extra})"
+        names = [b.name for b in self.barriers]
+        return f"HOCBFFilter(barriers={names}, solver={self.solver!r}{extra})"

@@ -84,7 +84,9 @@ class OptimalDecayFilter(SafetyFilter):
         omega_min = float(omega_min)
         if np.isnan(omega_min) or omega_min == np.inf:
             raise ValueError(f"omega_min must be finite or -inf, got {omega_min!r}")
-        if not (isinstance(omega_0, (int, float)) and np.isfinite(omega_0) and omega_0 >= omega_min):
+        if not (
+            isinstance(omega_0, (int, float)) and np.isfinite(omega_0) and omega_0 >= omega_min
+        ):
             raise ValueError(
                 f"omega_0 must be a finite number >= omega_min = {omega_min}, got {omega_0!r}"
             )

@@ -90,11 +90,13 @@ class SlackHOCBFFilter(SafetyFilter):
             builder.per_barrier("b", bar.value_function(t, x, p), masked=False)
             rows.append((a, c))
         relax_tol = self.relax_tol
+
+        def violation(z: ca.SX) -> ca.SX:
+            return worst_scaled_violation(rows, z[:q])
+
         builder.post("slack", "float", lambda z: z[q + j0 : q + j0 + N])
-        builder.post("hocbf_violation", "float",
-                     lambda z: worst_scaled_violation(rows, z[:q]), scalar=True)  # fmt: skip
-        builder.post("relaxed", "bool",
-                     lambda z: worst_scaled_violation(rows, z[:q]) > relax_tol, scalar=True)  # fmt: skip
+        builder.post("hocbf_violation", "float", violation, scalar=True)
+        builder.post("relaxed", "bool", lambda z: violation(z) > relax_tol, scalar=True)
 
     def __repr__(self) -> str:
         names = [b.name for b in self.barriers]

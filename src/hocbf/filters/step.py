@@ -181,9 +181,7 @@ class QPBuilder:
         return len(self._settings)
 
     # -- terms ---------------------------------------------------------------------------
-    def add_variables(
-        self, size: int, lower: Any, upper: Any, weight: Any, linear: Any
-    ) -> int:
+    def add_variables(self, size: int, lower: Any, upper: Any, weight: Any, linear: Any) -> int:
         """Extra decision variables w (size,): bounds, Hessian diagonal, linear cost.
         Returns their offset in w (z = (u, w))."""
         offset = self._nw

@@ -66,7 +66,9 @@ class Type2Filter(SafetyFilter):
             )
         for i, f in enumerate(filters):
             if not isinstance(f, (FeasibilityGuaranteedFilter, HOCBFFilter)):
-                raise TypeError(f"filters[{i}] must be a FeasibilityGuaranteedFilter or HOCBFFilter")
+                raise TypeError(
+                    f"filters[{i}] must be a FeasibilityGuaranteedFilter or HOCBFFilter"
+                )
             if isinstance(f, HOCBFFilter) and (len(f.barriers) != 1 or f.clf is not None):
                 raise ValueError("each HOCBFFilter in a Type2Filter must hold exactly one barrier")
             if isinstance(f, FeasibilityGuaranteedFilter) and len(f.barriers) != 1:
@@ -76,9 +78,7 @@ class Type2Filter(SafetyFilter):
             if not _same_bounds(f.bounds, self.bounds):
                 raise ValueError(f"filters[{i}] has other input bounds than filters[0]")
         for i, a in enumerate(activation):
-            if not callable(a) and not (
-                isinstance(a, (int, float)) and np.isfinite(a) and a >= 0
-            ):
+            if not callable(a) and not (isinstance(a, (int, float)) and np.isfinite(a) and a >= 0):
                 raise ValueError(f"activation[{i}] must be a float >= 0 or a callable, got {a!r}")
         self.filters = filters
         self.activation = tuple(activation)

@@ -301,5 +301,4 @@ def _discs(p: np.ndarray, obstacles) -> np.ndarray:
 
 
 def _psi1(barrier: HOCBF, x: np.ndarray) -> np.ndarray:
-    fn = barrier.psi_function.map(x.shape[0])
-    return np.asarray(fn(x.T, np.ones((barrier.relative_degree, x.shape[0]))))[1]
+    return barrier.psi_samples(x)[:, 1]

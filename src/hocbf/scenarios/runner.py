@@ -76,8 +76,7 @@ def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndar
 
 
 def _psi1(barrier, x: np.ndarray) -> np.ndarray:
-    fn = barrier.psi_function.map(x.shape[0])
-    return np.asarray(fn(x.T, np.ones((barrier.relative_degree, x.shape[0]))))[1]
+    return barrier.psi_samples(x)[:, 1]
 
 
 def hermite_between(q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:

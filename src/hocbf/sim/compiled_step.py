@@ -291,7 +291,9 @@ def compile_step(
         f = ca.if_else(bad, ca.SX.zeros(f.shape), f)
         At = ca.if_else(bad, ca.SX.zeros(At.shape), At)
         rows = blower[step.nz :]
-        blower = ca.vertcat(blower[: step.nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows))
+        blower = ca.vertcat(
+            blower[: step.nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows)
+        )
         w_all = ca.vertcat(w_c, *extra)
         filter_inputs = w_all.numel() - p_c
         terms = ca.Function(

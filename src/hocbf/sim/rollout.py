@@ -293,7 +293,12 @@ class _Run:
         self.info = InfoTable(N)
         # why steps ran in Python: the check that failed, or "after_python" for the steps
         # sent there directly after a chunk that failed at once (see MAX_PYTHON_RUN)
-        self.python_reasons = {"unverified_qp": 0, "non_finite_qp": 0, "non_finite": 0, "after_python": 0}
+        self.python_reasons = {
+            "unverified_qp": 0,
+            "non_finite_qp": 0,
+            "non_finite": 0,
+            "after_python": 0,
+        }
         self._rk4: ca.Function | None = None
         self.vm_reruns = 0
         self.pending: str | None = None  # reason of a step left for the Python path
