@@ -7,9 +7,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
+from hocbf.errors import DimensionError
 from hocbf.qp import QPStatus
+
+# info keys that measure the machine, not the run (wall times): equals() skips them
+TIMING_INFO_KEYS = ("solve_s",)
 
 
 @dataclass(frozen=True)
@@ -52,6 +57,70 @@ class Trajectory:
         """Number of steps whose filter reported ``status``."""
         return int(sum(s is status for s in self.status))
 
+    def barrier_values(self, barrier: Any, params: Any = None) -> np.ndarray:
+        """b(t_k, x_k, p_k) at every sample, (N + 1,), in one mapped CasADi call.
+
+        Args:
+            barrier: an HOCBF; its ``value_function`` (t (1), x (n), p (n_params)) -> b (1)
+                is evaluated with ``.map(N + 1)`` over the samples.
+            params: the barrier's runtime parameters: None (the barrier has none), a
+                (n_params,) array constant over the run, or an (N + 1, n_params) array,
+                one row per sample time.
+
+        Raises:
+            DimensionError: the barrier's state size differs from the trajectory's, or
+                ``params`` has neither accepted shape.
+        """
+        fn, n_params = _value_function(barrier)
+        n_samples, n = self.x.shape
+        if fn.size1_in(1) != n:
+            raise DimensionError(
+                f"barrier {getattr(barrier, 'name', barrier)!r} is written for {fn.size1_in(1)} "
+                f"states, the trajectory has {n}"
+            )
+        P = _params_table(params, n_params, n_samples)
+        values = fn.map(n_samples)(self.t.reshape(1, -1), self.x.T, P.T)
+        return np.asarray(values, dtype=float).reshape(-1)
+
+    def equals(
+        self,
+        other: Any,
+        atol: float = 0.0,
+        *,
+        ignore: tuple[str, ...] = TIMING_INFO_KEYS,
+        metadata: bool = False,
+    ) -> bool:
+        """Whether ``other`` holds the same run: t, x, u, u_nom, status and info.
+
+        Float arrays agree within ``atol`` (absolute, element-wise; NaN equals NaN), other
+        arrays exactly. The info keys in ``ignore`` (default: the wall times ``solve_s``)
+        and the metadata (creation time, wall time, versions) are not compared unless
+        ``metadata`` is True. A non-Trajectory ``other`` is never equal.
+        """
+        if not isinstance(other, Trajectory):
+            return False
+        if not (np.isfinite(atol) and atol >= 0):
+            raise ValueError(f"atol must be a finite number >= 0, got {atol!r}")
+        for name in ("t", "x", "u", "u_nom"):
+            if not _arrays_equal(getattr(self, name), getattr(other, name), atol):
+                return False
+        if self.status.shape != other.status.shape or any(
+            a is not b for a, b in zip(self.status, other.status, strict=True)
+        ):
+            return False
+        keys = set(self.info) - set(ignore)
+        if keys != set(other.info) - set(ignore):
+            return False
+        if not all(_arrays_equal(self.info[k], other.info[k], atol) for k in keys):
+            return False
+        return not metadata or self.metadata == other.metadata
+
+    def __eq__(self, other: object) -> bool:
+        """``equals(other, atol=0)``: the same recorded run (metadata and wall times aside)."""
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        return self.equals(other)
+
     def save(self, path: str | Path) -> Path:
         """Write to ``path`` (``.npz`` appended if missing); returns the path written."""
         path = Path(path)
@@ -73,6 +142,50 @@ class Trajectory:
             status = np.array([QPStatus[s] for s in data["status"]], dtype=object)
             metadata = json.loads(str(data["metadata_json"]))
             return cls(data["t"], data["x"], data["u"], data["u_nom"], status, info, metadata)
+
+
+def _value_function(barrier: Any) -> tuple[ca.Function, int]:
+    """The barrier's (t, x, p) -> b Function and its parameter count."""
+    fn = getattr(barrier, "value_function", None)
+    if fn is not None:
+        return fn, int(barrier.n_params)
+    # transitional: pre-parameter barriers (b_expr in system.x, no time, no parameters)
+    if not hasattr(barrier, "b_expr"):
+        raise TypeError(
+            f"barrier_values needs an HOCBF (with value_function or b_expr), got "
+            f"{type(barrier).__name__}"
+        )
+    t, p = ca.SX.sym("t"), ca.SX.sym("p", 0)
+    return ca.Function("barrier_value", [t, barrier.system.x, p], [barrier.b_expr]), 0
+
+
+def _params_table(params: Any, n_params: int, n_samples: int) -> np.ndarray:
+    """``params`` as an (n_samples, n_params) float array."""
+    if params is None:
+        if n_params:
+            raise DimensionError(
+                f"the barrier has {n_params} runtime parameter(s): pass params as a "
+                f"({n_params},) array or an ({n_samples}, {n_params}) array"
+            )
+        return np.zeros((n_samples, 0))
+    P = np.asarray(params, dtype=float)
+    if P.shape == (n_params,):
+        return np.broadcast_to(P, (n_samples, n_params))
+    if P.shape == (n_samples, n_params):
+        return P
+    raise DimensionError(
+        f"params must have shape ({n_params},) or ({n_samples}, {n_params}) (one row per "
+        f"sample time), got {P.shape}"
+    )
+
+
+def _arrays_equal(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:
+        return False
+    if a.dtype.kind in "fc" and b.dtype.kind in "fciub":
+        return bool(np.allclose(a, b, rtol=0.0, atol=atol, equal_nan=True))
+    return bool(np.array_equal(a, b))
 
 
 def _jsonable(value: Any) -> Any:
