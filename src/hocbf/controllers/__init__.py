@@ -1,6 +1,7 @@
-"""Nominal controllers: joint references and a saturated PID."""
+"""Nominal controllers: joint references, a saturated PID, a law from a CasADi expression."""
 
+from hocbf.controllers.compilable import Compilable
 from hocbf.controllers.pid import PID
 from hocbf.controllers.reference import QuinticReference
 
-__all__ = ["PID", "QuinticReference"]
+__all__ = ["PID", "Compilable", "QuinticReference"]
