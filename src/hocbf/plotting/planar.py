@@ -1,0 +1,201 @@
+"""Planar systems from a Trajectory: the 2-D path among disc obstacles, and a GIF.
+
+Any system with a position in the plane qualifies: ``position=(i, j)`` names the two state
+components drawn (a double integrator's (0, 1), a unicycle's (x, y)). The animation is
+drawn by a user function, so it works for any planar body (a unicycle, an arm, a cart).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.animation import PillowWriter
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from hocbf.plotting.animation import GIF_DPI, frame_indices
+from hocbf.plotting.paths import draw_obstacles
+from hocbf.plotting.style import INFEASIBLE_COLOR, PlotError, figure_and_axes
+from hocbf.plotting.trajectory import status_events
+from hocbf.scenarios.run_result import Obstacle
+from hocbf.sim.trajectory import Trajectory
+
+Disc = tuple[Sequence[float], float]
+Draw = Callable[[Axes, float, np.ndarray], Iterable[Artist] | None]
+
+
+def plot_path(
+    traj: Trajectory,
+    position: tuple[int, int] = (0, 1),
+    discs: Sequence[Disc] = (),
+    *,
+    ax: Axes | None = None,
+    label: str = "path",
+    color: str = "#0072B2",
+) -> Figure:
+    """The path (x_i(t), x_j(t)) with start, end, disc obstacles and marked failure steps.
+
+    Args:
+        traj: the run.
+        position: the indices (i, j) of the planar position in the state.
+        discs: obstacles as ``(center (2,), radius)`` pairs, in the position's units.
+        ax: axes to draw into (a new figure when None). label, color: of the path line.
+
+    Returns:
+        The Figure; lines have gids ``path``, ``start``, ``end`` and ``infeasible`` (the
+        positions at the start of infeasible or fallback steps), discs are patches.
+    """
+    xy = _positions(traj, position)
+    obstacles = _obstacles(discs)
+    fig, ax = figure_and_axes(ax, (5.5, 5.0))
+    draw_obstacles(ax, obstacles)
+    ax.plot(xy[:, 0], xy[:, 1], color=color, lw=1.6, label=label, gid="path", zorder=3)
+    ax.plot(*xy[0], "o", color=color, ms=6, mfc="white", label="start", gid="start", zorder=4)
+    ax.plot(*xy[-1], "s", color=color, ms=6, label="end", gid="end", zorder=4)
+    events = status_events(traj)
+    bad = np.flatnonzero(events["infeasible"] | events["fallback"])
+    marked = f"infeasible / fallback ({bad.size})" if bad.size else None
+    ax.plot(
+        xy[bad, 0],
+        xy[bad, 1],
+        "x",
+        color=INFEASIBLE_COLOR,
+        ms=6,
+        label=marked,
+        gid="infeasible",
+        zorder=5,
+    )
+    i, j = position
+    ax.set_xlabel(f"$x_{{{i + 1}}}$")
+    ax.set_ylabel(f"$x_{{{j + 1}}}$")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", loc="best")
+    return fig
+
+
+def animate_planar(
+    traj: Trajectory,
+    draw: Draw,
+    path: str | Path,
+    *,
+    position: tuple[int, int] | None = (0, 1),
+    discs: Sequence[Disc] = (),
+    limits: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    fps: float = 15,
+    max_frames: int = 60,
+    figsize: tuple[float, float] = (4.5, 4.5),
+    dpi: int = GIF_DPI,
+) -> Path:
+    """Write a GIF of the run: ``draw(ax, t, x)`` draws the body at each frame.
+
+    Frames are at most ``max_frames`` samples spread uniformly over the run (first and
+    last included), so the GIF's cost does not grow with the number of steps. The scene
+    (discs, the whole path faintly) is drawn once; per frame, ``draw`` adds the body's
+    artists, the path travelled so far and a clock are drawn, the frame is grabbed by
+    matplotlib's :class:`~matplotlib.animation.PillowWriter`, and the frame's artists are
+    removed again.
+
+    Args:
+        traj: the run. draw: ``(ax, t [s], x (n,)) -> artists``, adding what it draws to
+            ``ax`` (anything it adds is removed after the frame; returning the artists is
+            optional).
+        path: the GIF to write (parent folders are created).
+        position: state indices of the planar position traced (None: no trace).
+        discs: obstacles as ``(center (2,), radius)`` pairs.
+        limits: ``((xmin, xmax), (ymin, ymax))``; default: the path and discs with a margin
+            (without ``position``: required).
+        fps: frames per second (> 0). max_frames: upper bound on the frames (>= 1).
+        figsize, dpi: size of each frame.
+
+    Returns:
+        The path written.
+    """
+    if not callable(draw):
+        raise PlotError(f"draw must be a callable (ax, t, x) -> artists, got {draw!r}")
+    if not fps > 0:
+        raise PlotError(f"fps must be > 0, got {fps!r}")
+    if int(max_frames) < 1:
+        raise PlotError(f"max_frames must be >= 1, got {max_frames!r}")
+    if position is None and limits is None:
+        raise PlotError("animate_planar needs limits when position is None")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    obstacles = _obstacles(discs)
+    xy = None if position is None else _positions(traj, position)
+
+    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)  # a private Agg canvas: works whatever the pyplot backend
+    ax = fig.add_subplot()
+    draw_obstacles(ax, obstacles)
+    if xy is not None:
+        ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=0.8, alpha=0.6)
+    (xmin, xmax), (ymin, ymax) = limits or _limits(xy, obstacles)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    (trace,) = ax.plot([], [], color="#0072B2", lw=1.6, zorder=3)
+    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", family="monospace")
+    fig.canvas.draw()
+    fig.set_layout_engine("none")  # fixed layout: the frames all have the same geometry
+
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, str(path), dpi):
+        for k in frame_indices(len(traj.t), max_frames):
+            before = set(ax.get_children())
+            draw(ax, float(traj.t[k]), np.asarray(traj.x[k], dtype=float))
+            added = [a for a in ax.get_children() if a not in before]
+            if xy is not None:
+                trace.set_data(xy[: k + 1, 0], xy[: k + 1, 1])
+            clock.set_text(f"t = {traj.t[k]:6.2f} s")
+            writer.grab_frame()
+            for artist in added:
+                artist.remove()
+    return path
+
+
+def _positions(traj: Trajectory, position: tuple[int, int]) -> np.ndarray:
+    n = traj.x.shape[1]
+    try:
+        i, j = (int(v) for v in position)
+    except (TypeError, ValueError) as exc:
+        raise PlotError(f"position must be two state indices (i, j), got {position!r}") from exc
+    if not (0 <= i < n and 0 <= j < n) or i == j:
+        raise PlotError(
+            f"position must be two distinct state indices in [0, {n}), got {position!r}"
+        )
+    return np.asarray(traj.x[:, [i, j]], dtype=float)
+
+
+def _obstacles(discs: Sequence[Disc]) -> list[Obstacle]:
+    out = []
+    for k, disc in enumerate(discs):
+        try:
+            center, radius = disc
+            cx, cy = (float(v) for v in center)
+            r = float(radius)
+        except (TypeError, ValueError) as exc:
+            raise PlotError(f"discs[{k}] must be ((cx, cy), radius), got {disc!r}") from exc
+        if not r > 0:
+            raise PlotError(f"discs[{k}] needs a radius > 0, got {radius!r}")
+        out.append(Obstacle((cx, cy), r))
+    return out
+
+
+def _limits(xy: Any, obstacles: list[Obstacle]) -> tuple[tuple[float, float], tuple[float, float]]:
+    pts = [xy[np.all(np.isfinite(xy), axis=1)]]
+    for obs in obstacles:
+        c = np.asarray(obs.center, dtype=float)
+        pts.append(np.array([c - obs.radius, c + obs.radius]))
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    span = float(max(hi - lo))
+    half = 0.55 * span if span > 0 else 1.0  # a run at rest still gets a view
+    mid = 0.5 * (lo + hi)
+    return (mid[0] - half, mid[0] + half), (mid[1] - half, mid[1] + half)
