@@ -82,18 +82,18 @@ class Compilable:
         else:
             raise TypeError(f"law must be a callable or a casadi.Function, got {law!r}")
         try:
-            u = ca.vec(ca.SX(u))
+            u_sx = ca.vec(ca.SX(u))
         except (NotImplementedError, TypeError, RuntimeError) as exc:
             raise TypeError(
                 f"law must return a CasADi expression of its symbols, got {type(u).__name__}"
             ) from exc
-        if u.shape != (self.n_controls, 1):
+        if u_sx.shape != (self.n_controls, 1):
             raise DimensionError(
-                f"law returned {u.shape[0]} input(s); the controller has n_controls="
+                f"law returned {u_sx.shape[0]} input(s); the controller has n_controls="
                 f"{self.n_controls}"
             )
         try:
-            return ca.Function(self.name, [t, x, r], [u], ["t", "x", "r"], ["u"])
+            return ca.Function(self.name, [t, x, r], [u_sx], ["t", "x", "r"], ["u"])
         except RuntimeError as exc:  # e.g. a symbol from outside the law's arguments
             raise ValueError(f"law must depend only on (t, x, r): {exc}") from exc
 

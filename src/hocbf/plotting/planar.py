@@ -87,7 +87,7 @@ def animate_planar(
     position: tuple[int, int] | None = (0, 1),
     discs: Sequence[Disc] = (),
     limits: tuple[tuple[float, float], tuple[float, float]] | None = None,
-    fps: float = 15,
+    fps: int = 15,
     max_frames: int = 60,
     figsize: tuple[float, float] = (4.5, 4.5),
     dpi: int = GIF_DPI,
@@ -110,7 +110,7 @@ def animate_planar(
         discs: obstacles as ``(center (2,), radius)`` pairs.
         limits: ``((xmin, xmax), (ymin, ymax))``; default: the path and discs with a margin
             (without ``position``: required).
-        fps: frames per second (> 0). max_frames: upper bound on the frames (>= 1).
+        fps: frames per second (integer >= 1). max_frames: upper bound on the frames (>= 1).
         figsize, dpi: size of each frame.
 
     Returns:
@@ -118,8 +118,8 @@ def animate_planar(
     """
     if not callable(draw):
         raise PlotError(f"draw must be a callable (ax, t, x) -> artists, got {draw!r}")
-    if not fps > 0:
-        raise PlotError(f"fps must be > 0, got {fps!r}")
+    if int(fps) != fps or fps < 1:
+        raise PlotError(f"fps must be an integer >= 1, got {fps!r}")
     if int(max_frames) < 1:
         raise PlotError(f"max_frames must be >= 1, got {max_frames!r}")
     if position is None and limits is None:
@@ -145,7 +145,7 @@ def animate_planar(
     fig.canvas.draw()
     fig.set_layout_engine("none")  # fixed layout: the frames all have the same geometry
 
-    writer = PillowWriter(fps=fps)
+    writer = PillowWriter(fps=int(fps))
     with writer.saving(fig, str(path), dpi):
         for k in frame_indices(len(traj.t), max_frames):
             before = set(ax.get_children())

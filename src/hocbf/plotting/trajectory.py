@@ -159,7 +159,7 @@ def _draw_inputs(ax: Axes, traj: Trajectory, bounds: Any, labels: Sequence[str] 
         ax.plot(tt, u, color=color, lw=1.4, ds="steps-post", label=labels[i], gid=f"u:{i + 1}")
         _, u_nom = step_values(traj.t, traj.u_nom[:, i])
         nominal = f"{labels[i]} nominal"
-        style = {"color": color, "lw": 1.0, "ds": "steps-post"}
+        style: dict[str, Any] = {"color": color, "lw": 1.0, "ds": "steps-post"}
         ax.plot(tt, u_nom, "--", label=nominal, gid=f"u_nom:{i + 1}", **style)
         if lower is not None and upper is not None:
             for name, values in (("lower", lower[:, i]), ("upper", upper[:, i])):
@@ -211,8 +211,7 @@ def _flag(values: Any, n_steps: int) -> np.ndarray:
     arr = np.asarray(values)
     if arr.dtype.kind in "fc":
         arr = np.nan_to_num(arr, nan=0.0) != 0
-    arr = arr.astype(bool).reshape(n_steps, -1)
-    return arr.any(axis=1)
+    return np.asarray(arr.astype(bool).reshape(n_steps, -1).any(axis=1))
 
 
 def _as_list(barriers: Any) -> list:
