@@ -17,6 +17,7 @@ from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from PIL import Image
 
 from hocbf.plotting.animation import GIF_DPI, frame_indices
 from hocbf.plotting.paths import draw_obstacles
@@ -25,6 +26,7 @@ from hocbf.plotting.trajectory import status_events
 from hocbf.scenarios.run_result import Obstacle
 from hocbf.sim.trajectory import Trajectory
 
+GIF_COLORS = 96  # palette size shared by all frames
 Disc = tuple[Sequence[float], float]
 Draw = Callable[[Axes, float, np.ndarray], Iterable[Artist] | None]
 
@@ -96,10 +98,11 @@ def animate_planar(
 
     Frames are at most ``max_frames`` samples spread uniformly over the run (first and
     last included), so the GIF's cost does not grow with the number of steps. The scene
-    (discs, the whole path faintly) is drawn once; per frame, ``draw`` adds the body's
-    artists, the path travelled so far and a clock are drawn, the frame is grabbed by
-    matplotlib's :class:`~matplotlib.animation.PillowWriter`, and the frame's artists are
-    removed again.
+    (discs, the whole path faintly, axes) is drawn once; per frame, ``draw`` adds the
+    body's artists, which are drawn with the path travelled so far and a clock onto the
+    saved scene (blitting), collected by matplotlib's
+    :class:`~matplotlib.animation.PillowWriter`, and removed again. The view is fixed:
+    what ``draw`` adds does not rescale the axes.
 
     Args:
         traj: the run. draw: ``(ax, t [s], x (n,)) -> artists``, adding what it draws to
@@ -130,7 +133,7 @@ def animate_planar(
     xy = None if position is None else _positions(traj, position)
 
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)  # a private Agg canvas: works whatever the pyplot backend
+    canvas = FigureCanvasAgg(fig)  # a private Agg canvas: blitting works whatever the backend
     ax = fig.add_subplot()
     draw_obstacles(ax, obstacles)
     if xy is not None:
@@ -138,26 +141,60 @@ def animate_planar(
     (xmin, xmax), (ymin, ymax) = limits or _limits(xy, obstacles)
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
+    ax.set_autoscale_on(False)  # what draw adds must not move the view
     ax.set_aspect("equal")
     ax.grid(True, alpha=0.3)
-    (trace,) = ax.plot([], [], color="#0072B2", lw=1.6, zorder=3)
-    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", family="monospace")
-    fig.canvas.draw()
-    fig.set_layout_engine("none")  # fixed layout: the frames all have the same geometry
+    (trace,) = ax.plot([], [], color="#0072B2", lw=1.6, zorder=3, animated=True)
+    clock = ax.text(
+        0.02, 0.97, "", transform=ax.transAxes, va="top", family="monospace", animated=True
+    )
+    # Lay out and draw the static scene once; each frame restores it and draws only the
+    # frame's artists (blitting): a full redraw per frame costs 5-10x more.
+    canvas.draw()
+    fig.set_layout_engine("none")
+    background = canvas.copy_from_bbox(fig.bbox)
 
-    writer = PillowWriter(fps=int(fps))
-    with writer.saving(fig, str(path), dpi):
+    writer = _BlittingPillowWriter(fps=int(fps))
+    with writer.saving(fig, str(path), fig.dpi):
         for k in frame_indices(len(traj.t), max_frames):
+            canvas.restore_region(background)
             before = set(ax.get_children())
             draw(ax, float(traj.t[k]), np.asarray(traj.x[k], dtype=float))
             added = [a for a in ax.get_children() if a not in before]
             if xy is not None:
                 trace.set_data(xy[: k + 1, 0], xy[: k + 1, 1])
             clock.set_text(f"t = {traj.t[k]:6.2f} s")
-            writer.grab_frame()
+            for artist in [*added, trace, clock]:
+                ax.draw_artist(artist)
+            writer.grab_canvas(canvas)
             for artist in added:
                 artist.remove()
     return path
+
+
+class _BlittingPillowWriter(PillowWriter):
+    """PillowWriter taking frames from the blitted canvas instead of a full ``savefig``,
+    and writing every frame with one shared palette (Pillow would quantise each frame on
+    its own, which took most of the time)."""
+
+    def grab_canvas(self, canvas: FigureCanvasAgg) -> None:
+        size = canvas.get_width_height()
+        rgba = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        self._frames.append(rgba.convert("RGB"))
+
+    def finish(self) -> None:
+        frames = self._frames
+        # the palette is fitted on the first, middle and last frames side by side
+        samples = [frames[0], frames[len(frames) // 2], frames[-1]]
+        width, height = frames[0].size
+        montage = Image.new("RGB", (width * len(samples), height))
+        for i, frame in enumerate(samples):
+            montage.paste(frame, (i * width, 0))
+        palette = montage.quantize(
+            colors=GIF_COLORS, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+        )
+        self._frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+        super().finish()
 
 
 def _positions(traj: Trajectory, position: tuple[int, int]) -> np.ndarray:
