@@ -177,6 +177,8 @@ class _BlittingPillowWriter(PillowWriter):
     and writing every frame with one shared palette (Pillow would quantise each frame on
     its own, which took most of the time)."""
 
+    _frames: list[Image.Image]
+
     def grab_canvas(self, canvas: FigureCanvasAgg) -> None:
         size = canvas.get_width_height()
         rgba = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
