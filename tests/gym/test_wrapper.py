@@ -192,3 +192,10 @@ def test_an_async_vector_env_gives_the_same_steps_as_a_sync_one():
     async_ = run(gymnasium.vector.AsyncVectorEnv)
     np.testing.assert_array_equal(async_[0], sync[0])
     np.testing.assert_array_equal(async_[1], sync[1])
+
+
+def test_without_dt_or_time_fn_the_wrapper_says_what_it_needs():
+    env = WallEnv()
+    del env.dt
+    with pytest.raises(ValueError, match=r"needs dt > 0 .*or pass time_fn"):
+        SafetyFilterWrapper(env, wall_filter(), full_state)
