@@ -152,9 +152,10 @@ def test_the_status_timeline_labels_rows_with_counts_and_spans_the_steps(run):
 
 def test_the_figure_renders_to_a_png(run, tmp_path):
     traj, barriers = run
-    path = save(plot_trajectory(with_events(traj), barriers, BOUNDS, title="run"), tmp_path / "t")
-    image = np.asarray(Image.open(path).convert("L"))
-    assert image.shape[0] > 400 and image.shape[1] > 600
+    fig = plot_trajectory(with_events(traj), barriers, BOUNDS, title="run")
+    width, height = fig.get_size_inches() * 50
+    image = np.asarray(Image.open(save(fig, tmp_path / "t", dpi=50)).convert("L"))
+    assert abs(image.shape[0] - height) <= 1 and abs(image.shape[1] - width) <= 1
     assert image.min() < 100 and image.max() > 200  # ink on paper, not a blank image
 
 
