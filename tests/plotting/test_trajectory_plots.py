@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from types import SimpleNamespace
 
+import casadi as ca
 import matplotlib
 
 matplotlib.use("Agg")
@@ -216,3 +218,14 @@ def test_animate_planar_needs_limits_without_a_position(run, tmp_path):
     traj, _ = run
     with pytest.raises(PlotError, match="needs limits"):
         animate_planar(traj, lambda ax, t, x: [], tmp_path / "a.gif", position=None)
+
+
+def test_runtime_parameters_reach_each_barrier(run):
+    traj, barriers = run
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("p", 1)
+    shifted = SimpleNamespace(  # the parameterised-barrier contract: b = x_1 - p
+        value_function=ca.Function("b", [t, x, p], [x[0] - p]), n_params=1, name="shifted"
+    )
+    fig = plot_trajectory(traj, [barriers[0], shifted], params=[None, [0.5]])
+    line = lines_by_gid(fig.axes[2])["b:shifted"]
+    np.testing.assert_allclose(line.get_ydata(), traj.x[:, 0] - 0.5, atol=1e-15)
