@@ -1,0 +1,311 @@
+"""``export_c``: a step Function and its metadata as a self-contained C library folder."""
+
+from __future__ import annotations
+
+import json
+import math
+import string
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from hocbf.errors import DimensionError
+from hocbf.export.contract import ExportError, StepShape, check_step, diag_layout
+from hocbf.export.daqp_locate import DaqpLocation, locate_daqp
+
+# C keywords and names of the C library an export prefix must not shadow.
+_RESERVED = {"main", "int", "double", "static", "const", "struct", "return", "exp", "log"}
+
+
+@dataclass(frozen=True)
+class Export:
+    """What :func:`export_c` wrote.
+
+    Attributes:
+        directory: the export folder (absolute).
+        name: the C prefix.
+        shape: the step's sizes.
+        daqp: the DAQP the build files point at.
+        code_bytes: size of the CasADi-generated step code (``<name>_qp_data.c``).
+        work_doubles, work_ints: its work arrays (``sz_w``, ``sz_iw``).
+    """
+
+    directory: Path
+    name: str
+    shape: StepShape
+    daqp: DaqpLocation
+    code_bytes: int
+    work_doubles: int
+    work_ints: int
+
+    @property
+    def driver(self) -> Path:
+        """The driver executable ``make`` builds."""
+        return self.directory / f"{self.name}_driver"
+
+    @property
+    def row_in(self) -> int:
+        """Floats per driver input row: 1 + n + q + n_p."""
+        s = self.shape
+        return 1 + s.n + s.q + s.n_p
+
+
+def export_c(
+    step_function: ca.Function,
+    directory: str | Path,
+    name: str,
+    *,
+    n_states: int,
+    n_controls: int,
+    n_params: int = 0,
+    n_settings: int = 0,
+    settings_values: Sequence[float] | np.ndarray = (),
+    diag_names: Mapping[str, Any] | Sequence[str] | None = None,
+    lower: Sequence[float] | np.ndarray | None = None,
+    upper: Sequence[float] | np.ndarray | None = None,
+    lower_rate: Sequence[float] | np.ndarray | None = None,
+    upper_rate: Sequence[float] | np.ndarray | None = None,
+    post_function: ca.Function | None = None,
+    daqp: str | Path | None = None,
+) -> Export:
+    """Write ``step_function`` as C: source, header, CasADi code, driver, build files.
+
+    Args:
+        step_function: the filter's step (docs/architecture.md's contract).
+        directory: output folder (created; files of the same names are overwritten).
+        name: C prefix of every symbol and file (an identifier, lower case advised).
+        n_states, n_controls, n_params, n_settings: n, q, n_p, n_s of the contract.
+        settings_values: (n_s,) the settings ``<name>_init`` starts from.
+        diag_names: the diag vector's layout, name -> slice (``flt.diagnostics``) or
+            one name per entry; None names them diag0, diag1, ...
+        lower, upper: (q,) the input box ``<name>_init`` starts from (default +-inf);
+            time-varying bounds are set per step with ``<name>_set_bounds``.
+        lower_rate, upper_rate: (q,) their rates (default 0).
+        post_function: optional (z (nz), diag (d)) -> post (d_post) (``flt.post_function``).
+        daqp: DAQP location (:func:`hocbf.export.daqp_locate.locate_daqp`); None: CasADi's.
+
+    Returns:
+        An :class:`Export` describing the folder; build it with ``make -C directory``.
+
+    Raises:
+        ExportError, DimensionError: the Function or the metadata break the contract.
+        DaqpNotFoundError: no DAQP at ``daqp``.
+    """
+    if not isinstance(name, str) or not name.isidentifier() or name in _RESERVED:
+        raise ExportError(f"name must be a C identifier such as 'arm_filter', got {name!r}")
+    shape = check_step(step_function, n_states, n_controls, n_params, n_settings)
+    q = shape.q
+    settings = _vector(settings_values, n_settings, "settings_values", 0.0)
+    bounds = [
+        _vector(lower, q, "lower", -math.inf),
+        _vector(upper, q, "upper", math.inf),
+        _vector(lower_rate, q, "lower_rate", 0.0),
+        _vector(upper_rate, q, "upper_rate", 0.0),
+    ]
+    if np.any(bounds[0] > bounds[1]):
+        raise ExportError(f"lower <= upper expected, got lower={bounds[0]}, upper={bounds[1]}")
+    layout = diag_layout(diag_names, shape.d)
+    location = locate_daqp(daqp)
+    out = Path(directory).expanduser().resolve()
+    out.mkdir(parents=True, exist_ok=True)
+
+    data_fn = _dense(step_function, f"{name}_qp_data")
+    functions = [data_fn]
+    d_post = 0
+    if post_function is not None:
+        if post_function.n_in() != 2 or post_function.size_in(0) != (shape.nz, 1):
+            raise DimensionError("post_function must map (z (nz, 1), diag (d, 1)) -> post")
+        post_fn = _dense(post_function, f"{name}_post")
+        d_post = post_fn.numel_out(0)
+        functions.append(post_fn)
+    sizes = {
+        key: max(getattr(fn, key)() for fn in functions)
+        for key in ("sz_arg", "sz_res", "sz_iw", "sz_w")
+    }
+    code_bytes = _generate_casadi(functions, out, f"{name}_qp_data")
+
+    values = _template_values(name, shape, layout, location, sizes, settings, bounds, d_post)
+    _write(out / f"{name}.h", _fill("filter.h.in", values))
+    _write(out / f"{name}.c", _fill("filter.c.in", values))
+    _write(out / f"{name}_driver.c", _fill("driver.c.in", values))
+    build = _build_values(name, shape, location, sizes, code_bytes, step_function.name())
+    for template, target in (
+        ("Makefile.in", "Makefile"),
+        ("CMakeLists.txt.in", "CMakeLists.txt"),
+        ("README.md.in", "README.md"),
+    ):
+        _write(out / target, _replace_at(_read(template), build))
+    meta = {
+        "name": name,
+        "function": step_function.name(),
+        "sizes": shape.__dict__,
+        "diag": [{"name": n, "start": a, "stop": b} for n, a, b in layout],
+        "settings_values": settings.tolist(),
+        "bounds": {k: v.tolist() for k, v in zip(
+            ("lower", "upper", "lower_rate", "upper_rate"), bounds, strict=True)},
+        "daqp": {"version": location.version, "include": str(location.include_dir),
+                 "library": str(location.library or ""), "new_api": location.new_api},
+        "code_bytes": code_bytes,
+        "work": sizes,
+    }
+    _write(out / "export.json", json.dumps(meta, indent=2, default=_json_float) + "\n")
+    return Export(out, name, shape, location, code_bytes, sizes["sz_w"], sizes["sz_iw"])
+
+
+def _dense(fn: ca.Function, new_name: str) -> ca.Function:
+    """The same map with dense outputs (C buffers are then plain column-major arrays)."""
+    make = ca.SX.sym if fn.is_a("SXFunction") else ca.MX.sym
+    args = [make(fn.name_in(i), fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
+    outs = [ca.densify(o) for o in fn.call(args)]
+    return ca.Function(new_name, args, outs, fn.name_in(), fn.name_out())
+
+
+def _generate_casadi(functions: list[ca.Function], out: Path, stem: str) -> int:
+    """CasADi C code of ``functions`` in ``stem``.c/.h; returns the .c size in bytes."""
+    gen = ca.CodeGenerator(
+        f"{stem}.c",
+        {"with_header": True, "casadi_real": "double", "casadi_int": "long long int"},
+    )
+    for fn in functions:
+        gen.add(fn)
+    gen.generate(str(out) + "/")
+    return (out / f"{stem}.c").stat().st_size
+
+
+def _vector(value: Any, size: int, what: str, default: float) -> np.ndarray:
+    if value is None:
+        return np.full(size, default)
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (size,):
+        raise DimensionError(f"{what} must have {size} entries, got {arr.size}")
+    return arr
+
+
+def _c_list(values: np.ndarray) -> str:
+    """A C initialiser list (at least one entry) with INFINITY for infinite entries."""
+    if values.size == 0:
+        return "0.0"
+
+    def one(v: float) -> str:
+        if math.isinf(v):
+            return "INFINITY" if v > 0 else "-INFINITY"
+        if math.isnan(v):
+            return "NAN"
+        return repr(float(v))
+
+    return ", ".join(one(float(v)) for v in values)
+
+
+def _template_values(name, shape, layout, location, sizes, settings, bounds, d_post) -> dict:
+    from hocbf import __version__
+
+    upper = name.upper()
+    table = "\n".join(
+        f" *   {label:<20s} diag[{a}:{b}]" for label, a, b in layout
+    ) or " *   (empty)"
+    defines = "\n".join(
+        f"#define {upper}_DIAG_{label.upper()}_OFFSET {a}\n"
+        f"#define {upper}_DIAG_{label.upper()}_SIZE {b - a}"
+        for label, a, b in layout
+    )
+    if d_post:
+        post_body = (
+            "    ws->arg[0] = ws->z;\n    ws->arg[1] = ws->diag;\n    ws->res[0] = out;\n"
+            f"    return {name}_post(ws->arg, ws->res, ws->iw, ws->w, 0) == 0 ? 0 : -1;"
+        )
+    else:
+        post_body = "    (void)ws;\n    (void)out;\n    return -1;"
+    m = shape.nz + shape.k
+    return {
+        "name": name,
+        "NAME": upper,
+        "hocbf_version": __version__,
+        "n": shape.n,
+        "q": shape.q,
+        "n_p": shape.n_p,
+        "n_s": shape.n_s,
+        "n_s_1": max(1, shape.n_s),
+        "nz": shape.nz,
+        "k": shape.k,
+        "k_1": max(1, shape.k),
+        "m": m,
+        "d": shape.d,
+        "d_1": max(1, shape.d),
+        "d_post": d_post,
+        "d_post_1": max(1, d_post),
+        "diag_table": table,
+        "diag_defines": defines,
+        "sz_arg": sizes["sz_arg"],
+        "sz_res": sizes["sz_res"],
+        "sz_iw": sizes["sz_iw"],
+        "sz_w": sizes["sz_w"],
+        "sz_arg_1": max(9, sizes["sz_arg"]),
+        "sz_res_1": max(9, sizes["sz_res"]),
+        "sz_iw_1": max(1, sizes["sz_iw"]),
+        "sz_w_1": max(1, sizes["sz_w"]),
+        "new_api": int(location.new_api),
+        "lower": _c_list(bounds[0]),
+        "upper": _c_list(bounds[1]),
+        "lower_rate": _c_list(bounds[2]),
+        "upper_rate": _c_list(bounds[3]),
+        "settings": _c_list(settings),
+        "post_body": post_body,
+    }
+
+
+def _build_values(name, shape, location, sizes, code_bytes, function) -> dict:
+    from hocbf import __version__
+
+    return {
+        "name": name,
+        "NAME": name.upper(),
+        "hocbf_version": __version__,
+        "function": function,
+        "daqp_version": location.version,
+        "daqp_inc": str(location.include_dir),
+        "daqp_lib": str(location.library or ""),
+        "daqp_lib_text": str(location.library or f"none: compiled from {location.source_dir}"),
+        "daqp_src": str(location.source_dir or ""),
+        "new_api": str(int(location.new_api)),
+        "n": str(shape.n),
+        "q": str(shape.q),
+        "n_p": str(shape.n_p),
+        "n_s": str(shape.n_s),
+        "nz": str(shape.nz),
+        "k": str(shape.k),
+        "code_bytes": str(code_bytes),
+        "sz_w": str(sizes["sz_w"]),
+        "sz_iw": str(sizes["sz_iw"]),
+    }
+
+
+def _read(template: str) -> str:
+    return resources.files("hocbf.export").joinpath("templates", template).read_text()
+
+
+def _fill(template: str, values: dict) -> str:
+    return string.Template(_read(template)).substitute(values)
+
+
+def _replace_at(text: str, values: dict) -> str:
+    """Replace @key@ tokens (build files use $ and ${} themselves)."""
+    for key, value in values.items():
+        text = text.replace(f"@{key}@", value)
+    if "@" in text.replace("$@", ""):
+        leftover = [w for w in text.split() if w.count("@") >= 2]
+        if leftover:
+            raise ExportError(f"unfilled placeholders in a build template: {leftover[:3]}")
+    return text
+
+
+def _write(path: Path, text: str) -> None:
+    path.write_text(text)
+
+
+def _json_float(value: Any) -> Any:
+    return float(value)

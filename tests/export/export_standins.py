@@ -1,0 +1,231 @@
+"""Hand-built step Functions with the output layout of docs/architecture.md, and a NumPy
+reference driver (hocbf.qp.solve_qp plus the status rules), for testing the C export
+before the filters themselves produce ``flt.step_function``.
+
+Step inputs:  (t, x, u_nom, lower, upper, lower_rate, upper_rate, p, s)
+Step outputs: (H, f, At, blower, bupper, mode, u_pass, flags, diag)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+import hocbf
+from hocbf.core.energy_barrier import EnergyBarrier
+from hocbf.filters.adaptive_gain import adaptive_k_F_expr
+from hocbf.qp import QP, QPStatus, solve_qp
+
+CODES = {
+    QPStatus.OPTIMAL: 0,
+    QPStatus.INFEASIBLE: 1,
+    QPStatus.NOT_ACTIVE: 2,
+    QPStatus.FAILED: 3,
+    QPStatus.OVERLAP: 4,
+}
+
+
+@dataclass
+class StandIn:
+    """A step Function plus what export_c needs to know about it."""
+
+    step: ca.Function
+    n_states: int
+    n_controls: int
+    n_params: int
+    n_settings: int
+    settings_values: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    diag_names: dict[str, slice] = field(default_factory=dict)
+
+    def export_kwargs(self) -> dict:
+        return {
+            "n_states": self.n_states,
+            "n_controls": self.n_controls,
+            "n_params": self.n_params,
+            "n_settings": self.n_settings,
+            "settings_values": self.settings_values,
+            "diag_names": self.diag_names,
+            "lower": self.lower,
+            "upper": self.upper,
+        }
+
+
+def _finite(*exprs: ca.SX) -> ca.SX:
+    """1 when every entry is finite (NaN < inf is false), else 0."""
+    ok = ca.SX(1.0)
+    for e in exprs:
+        for i in range(e.numel()):
+            ok = ok * (ca.fabs(e[i]) < ca.inf)
+    return ok
+
+
+def _symbols(n: int, q: int, n_p: int, n_s: int) -> list[ca.SX]:
+    return [
+        ca.SX.sym("t"),
+        ca.SX.sym("x", n),
+        ca.SX.sym("u_nom", q),
+        ca.SX.sym("lower", q),
+        ca.SX.sym("upper", q),
+        ca.SX.sym("lower_rate", q),
+        ca.SX.sym("upper_rate", q),
+        ca.SX.sym("p", n_p),
+        ca.SX.sym("s", n_s),
+    ]
+
+
+OUT_NAMES = ["H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "diag"]
+IN_NAMES = ["t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s"]
+
+
+def double_integrator(u_max: float = 2.0) -> StandIn:
+    """QP (13) on x = [px, py, vx, vy], u = [ax, ay], a disc obstacle p = [cx, cy, r].
+
+    Settings s = [k1, k2, activation]: alpha_i(s) = k_i s, and the QP is solved only where
+    b(x) <= activation (mode 0, u = clip(u_nom), elsewhere), a Type-2-like activation.
+    Row 1 is the vacuous row ``0 z >= -inf`` of an inactive sub-filter.
+    """
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = _symbols(4, 2, 3, 3)
+    pos, vel = x[:2], x[2:]
+    d = pos - p[:2]
+    b = ca.dot(d, d) - p[2] ** 2
+    b_dot = 2 * ca.dot(d, vel)
+    psi1 = b_dot + s[0] * b
+    # psi1_dot = 2|v|^2 + 2 d.u + k1 b_dot >= -k2 psi1
+    a = 2 * d
+    c = -(2 * ca.dot(vel, vel) + s[0] * b_dot + s[1] * psi1)
+    H = ca.SX.eye(2)
+    f = -u_nom
+    At = ca.horzcat(a, ca.SX.zeros(2, 1))
+    blower = ca.vertcat(lo, c, -ca.inf)
+    bupper = ca.vertcat(hi, ca.inf, ca.inf)
+    mode = ca.if_else(b <= s[2], 1.0, 0.0)
+    u_pass = ca.fmin(ca.fmax(u_nom, lo), hi)
+    flags = ca.vertcat(0.0, _finite(f, a, c, lo, hi))
+    diag = ca.vertcat(b, psi1)
+    step = ca.Function(
+        "di_step",
+        [t, x, u_nom, lo, hi, dlo, dhi, p, s],
+        [H, f, At, blower, bupper, mode, u_pass, flags, diag],
+        IN_NAMES,
+        OUT_NAMES,
+    )
+    return StandIn(
+        step,
+        4,
+        2,
+        3,
+        3,
+        np.array([3.0, 2.0, 1.5]),
+        np.full(2, -u_max),
+        np.full(2, u_max),
+        {"b": slice(0, 1), "psi1": slice(1, 2)},
+    )
+
+
+def arm_qp55(u_max: float = 5.0) -> StandIn:
+    """QP (55) on the paper's arm, case 1: the HOCBF row of the obstacle barrier and the
+    feasibility row of its energy barrier, k_F from QP (22) (no Remark 2 search: delta = 1).
+
+    Settings s = [] ; no runtime parameters. diag = [b, b_F, k_F, rule].
+    """
+    arm = hocbf.models.PlanarArm3()
+    system = arm.system
+    barrier = hocbf.HOCBF(
+        system, arm.obstacle_barrier((-1.0, 2.0), 0.1), [hocbf.Linear(14.0), hocbf.Linear(4.0)]
+    )
+    energy = EnergyBarrier(barrier, 1.0, hocbf.Linear(1.0))
+    feas = energy.feasibility
+    k_F0 = 1.85
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = _symbols(6, 3, 0, 0)
+    ones_b = ca.DM.ones(barrier.relative_degree)
+    ones_e = ca.DM.ones(energy.energy.relative_degree)
+
+    def in_x(e: ca.SX) -> ca.SX:
+        e = ca.substitute(e, barrier.delta, ones_b)
+        e = ca.substitute(e, energy.energy.delta, ones_e)
+        e = ca.substitute(
+            e, ca.vertcat(*feas.bound_symbols), ca.vertcat(lo, hi, dlo, dhi)
+        )
+        return ca.substitute(e, system.x, x)
+
+    a, c = in_x(barrier.a_expr), in_x(barrier.c_expr)
+    b_F, Lg_b_F = in_x(feas.b_F_expr), in_x(feas.Lg_b_F_expr)
+    drift = in_x(feas.Lf_b_F_expr + feas.dt_b_F_expr)
+    alpha_F = b_F  # Linear(1.0)
+    k_adapt, rule, _ = adaptive_k_F_expr(k_F0, alpha_F, drift, Lg_b_F, a, -c, lo, hi)
+    k_F = ca.if_else(b_F > 0, k_adapt, k_F0)
+    rule = ca.if_else(b_F > 0, rule, -1.0)
+    H = ca.SX.eye(3)
+    f = -u_nom
+    At = ca.horzcat(a, Lg_b_F)
+    rows_c = ca.vertcat(c, -(drift + k_F * alpha_F))
+    blower = ca.vertcat(lo, rows_c)
+    bupper = ca.vertcat(hi, ca.inf, ca.inf)
+    u_pass = ca.fmin(ca.fmax(u_nom, lo), hi)
+    flags = ca.vertcat(0.0, _finite(f, At, rows_c, lo, hi))
+    diag = ca.vertcat(in_x(barrier.b_expr), b_F, k_F, rule)
+    step = ca.Function(
+        "arm_step",
+        [t, x, u_nom, lo, hi, dlo, dhi, p, s],
+        [H, f, At, blower, bupper, ca.SX(1.0), u_pass, flags, diag],
+        IN_NAMES,
+        OUT_NAMES,
+    )
+    return StandIn(
+        step,
+        6,
+        3,
+        0,
+        0,
+        np.zeros(0),
+        np.full(3, -u_max),
+        np.full(3, u_max),
+        {"b": slice(0, 1), "b_F": slice(1, 2), "k_F": slice(2, 3), "k_F_rule": slice(3, 4)},
+    )
+
+
+def evaluate(standin: StandIn, row: np.ndarray) -> list[np.ndarray]:
+    """The step's outputs at one driver row [t, x, u_nom, p], as float arrays."""
+    n, q = standin.n_states, standin.n_controls
+    t, x, u_nom, p = row[0], row[1 : 1 + n], row[1 + n : 1 + n + q], row[1 + n + q :]
+    zeros = np.zeros(q)
+    out = standin.step(
+        t, x, u_nom, standin.lower, standin.upper, zeros, zeros, p, standin.settings_values
+    )
+    return [np.asarray(o, dtype=float) for o in out]
+
+
+def reference_step(standin: StandIn, row: np.ndarray) -> tuple[np.ndarray, int]:
+    """u (q,) and status code of the Python semantics (architecture.md) at one row."""
+    H, f, At, blower, bupper, mode, u_pass, flags, _ = evaluate(standin, row)
+    q = standin.n_controls
+    nz = H.shape[0]
+    u_pass = u_pass.reshape(-1)
+    if mode.item() == 0:
+        return u_pass, CODES[QPStatus.NOT_ACTIVE]
+    if flags[1].item() == 0:
+        return u_pass, CODES[QPStatus.FAILED]
+    A = np.ascontiguousarray(At.T)
+    c = blower.reshape(-1)[nz:]
+    live = c > -np.inf  # the vacuous rows 0 z >= -inf of inactive sub-filters
+    qp = QP(
+        H,
+        f.reshape(-1),
+        np.ascontiguousarray(A[live]),
+        c[live].copy(),
+        blower.reshape(-1)[:nz].copy(),
+        bupper.reshape(-1)[:nz].copy(),
+    )
+    sol = solve_qp(qp)
+    if sol.status is QPStatus.OPTIMAL:
+        u = np.clip(sol.u[:q], qp.lower[:q], qp.upper[:q])
+    else:
+        u = np.full(q, np.nan)  # fallback inputs are compared separately
+    code = CODES[sol.status]
+    if flags[0].item() != 0:
+        code = CODES[QPStatus.OVERLAP]
+    return u, code
