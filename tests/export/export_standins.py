@@ -81,12 +81,13 @@ OUT_NAMES = ["H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "dia
 IN_NAMES = ["t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s"]
 
 
-def double_integrator(u_max: float = 2.0) -> StandIn:
+def double_integrator(u_max: float = 2.0, overlap_below: float | None = None) -> StandIn:
     """QP (13) on x = [px, py, vx, vy], u = [ax, ay], a disc obstacle p = [cx, cy, r].
 
     Settings s = [k1, k2, activation]: alpha_i(s) = k_i s, and the QP is solved only where
     b(x) <= activation (mode 0, u = clip(u_nom), elsewhere), a Type-2-like activation.
-    Row 1 is the vacuous row ``0 z >= -inf`` of an inactive sub-filter.
+    Row 1 is the vacuous row ``0 z >= -inf`` of an inactive sub-filter. With
+    ``overlap_below`` the overlap flag is raised where b(x) < overlap_below.
     """
     t, x, u_nom, lo, hi, dlo, dhi, p, s = _symbols(4, 2, 3, 3)
     pos, vel = x[:2], x[2:]
@@ -104,7 +105,8 @@ def double_integrator(u_max: float = 2.0) -> StandIn:
     bupper = ca.vertcat(hi, ca.inf, ca.inf)
     mode = ca.if_else(b <= s[2], 1.0, 0.0)
     u_pass = ca.fmin(ca.fmax(u_nom, lo), hi)
-    flags = ca.vertcat(0.0, _finite(f, a, c, lo, hi))
+    overlap = 0.0 if overlap_below is None else ca.if_else(b < overlap_below, 1.0, 0.0)
+    flags = ca.vertcat(overlap, _finite(f, a, c, lo, hi))
     diag = ca.vertcat(b, psi1)
     step = ca.Function(
         "di_step",
@@ -188,6 +190,57 @@ def arm_qp55(u_max: float = 5.0) -> StandIn:
     )
 
 
+def evaluate_rows(standin: StandIn, rows: np.ndarray) -> list[list[np.ndarray]]:
+    """The step's outputs at each driver row [t, x, u_nom, p] (one mapped call)."""
+    n, q, n_p = standin.n_states, standin.n_controls, standin.n_params
+    N = rows.shape[0]
+    step = standin.step.map(N)
+    zeros = np.zeros((q, N))
+    args = [
+        rows[:, 0][None, :],
+        rows[:, 1 : 1 + n].T,
+        rows[:, 1 + n : 1 + n + q].T,
+        np.tile(standin.lower[:, None], (1, N)),
+        np.tile(standin.upper[:, None], (1, N)),
+        zeros,
+        zeros,
+        rows[:, 1 + n + q :].T.reshape(n_p, N),
+        np.tile(standin.settings_values[:, None], (1, N)).reshape(standin.n_settings, N),
+    ]
+    outs = [np.asarray(o, dtype=float) for o in step(*args)]
+    per_row = []
+    for r in range(N):
+        row_outs = []
+        for o, i in zip(outs, range(len(outs)), strict=True):
+            cols = standin.step.size2_out(i)
+            row_outs.append(o[:, r * cols : (r + 1) * cols])
+        per_row.append(row_outs)
+    return per_row
+
+
+def reference_rows(standin: StandIn, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`reference_step` on every row: u (N, q) (NaN for fallback rows), codes (N,)."""
+    results = [_reference(standin, out) for out in evaluate_rows(standin, rows)]
+    return np.array([r[0] for r in results]), np.array([r[1] for r in results])
+
+
+def qp_of(out: list[np.ndarray]) -> QP:
+    """The hocbf QP of one step's outputs, vacuous rows (c = -inf) dropped."""
+    H, f, At, blower, bupper = out[:5]
+    nz = H.shape[0]
+    A = np.ascontiguousarray(At.T)
+    c = blower.reshape(-1)[nz:]
+    live = c > -np.inf
+    return QP(
+        np.ascontiguousarray(H),
+        f.reshape(-1).copy(),
+        np.ascontiguousarray(A[live]),
+        c[live].copy(),
+        blower.reshape(-1)[:nz].copy(),
+        bupper.reshape(-1)[:nz].copy(),
+    )
+
+
 def evaluate(standin: StandIn, row: np.ndarray) -> list[np.ndarray]:
     """The step's outputs at one driver row [t, x, u_nom, p], as float arrays."""
     n, q = standin.n_states, standin.n_controls
@@ -201,25 +254,18 @@ def evaluate(standin: StandIn, row: np.ndarray) -> list[np.ndarray]:
 
 def reference_step(standin: StandIn, row: np.ndarray) -> tuple[np.ndarray, int]:
     """u (q,) and status code of the Python semantics (architecture.md) at one row."""
-    H, f, At, blower, bupper, mode, u_pass, flags, _ = evaluate(standin, row)
+    return _reference(standin, evaluate(standin, row))
+
+
+def _reference(standin: StandIn, out: list[np.ndarray]) -> tuple[np.ndarray, int]:
+    H, f, At, blower, bupper, mode, u_pass, flags, _ = out
     q = standin.n_controls
-    nz = H.shape[0]
     u_pass = u_pass.reshape(-1)
     if mode.item() == 0:
         return u_pass, CODES[QPStatus.NOT_ACTIVE]
     if flags[1].item() == 0:
         return u_pass, CODES[QPStatus.FAILED]
-    A = np.ascontiguousarray(At.T)
-    c = blower.reshape(-1)[nz:]
-    live = c > -np.inf  # the vacuous rows 0 z >= -inf of inactive sub-filters
-    qp = QP(
-        H,
-        f.reshape(-1),
-        np.ascontiguousarray(A[live]),
-        c[live].copy(),
-        blower.reshape(-1)[:nz].copy(),
-        bupper.reshape(-1)[:nz].copy(),
-    )
+    qp = qp_of(out)
     sol = solve_qp(qp)
     if sol.status is QPStatus.OPTIMAL:
         u = np.clip(sol.u[:q], qp.lower[:q], qp.upper[:q])

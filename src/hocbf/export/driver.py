@@ -30,12 +30,20 @@ class BuildError(HocbfError, RuntimeError):
 
 @dataclass(frozen=True)
 class DriverResult:
-    """What the driver wrote: u (rows, q), status (rows,) int; timings with --repeat."""
+    """What the driver wrote: u (rows, q), status (rows,) int; timings with --repeat;
+    with ``diag=True`` per row: diag (rows, d), active (rows, k) bool, qp_status
+    (-1: no QP), daqp_exitflag, residual and least_violation (NaN where not computed)."""
 
     u: np.ndarray
     status: np.ndarray
     median_ns: int | None = None
     p99_ns: int | None = None
+    diag: np.ndarray | None = None
+    active: np.ndarray | None = None
+    qp_status: np.ndarray | None = None
+    daqp_exitflag: np.ndarray | None = None
+    residual: np.ndarray | None = None
+    least_violation: np.ndarray | None = None
 
 
 def build(export: Export, make: str = "make", jobs: int = 1) -> Path:
@@ -51,13 +59,18 @@ def build(export: Export, make: str = "make", jobs: int = 1) -> Path:
 
 
 def run_driver(
-    export: Export, rows: np.ndarray, repeat: int | None = None, prefix: list[str] | None = None
+    export: Export,
+    rows: np.ndarray,
+    repeat: int | None = None,
+    prefix: list[str] | None = None,
+    diag: bool = False,
 ) -> DriverResult:
     """Run the built driver on ``rows`` (N, 1 + n + q + n_p).
 
     Args:
         repeat: pass ``--repeat K`` and parse the timing line.
         prefix: a command to run the driver under (e.g. valgrind and its options).
+        diag: pass ``--diag`` and read the diagnostics rows.
     """
     rows = np.ascontiguousarray(rows, dtype="<f8")
     if rows.ndim != 2 or rows.shape[1] != export.row_in:
@@ -69,19 +82,34 @@ def run_driver(
         path_in, path_out = Path(tmp) / "in.f64", Path(tmp) / "out.f64"
         rows.tofile(path_in)
         cmd = [*(prefix or []), str(export.driver), str(path_in), str(path_out)]
+        path_diag = Path(tmp) / "diag.f64"
         if repeat is not None:
             cmd += ["--repeat", str(int(repeat))]
+        if diag:
+            cmd += ["--diag", str(path_diag)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"{' '.join(cmd)} exited {proc.returncode}:\n{proc.stderr}")
         out = np.fromfile(path_out, dtype="<f8").reshape(-1, q + 1)
+        extra = {}
+        if diag:
+            d, k = export.shape.d, export.shape.k
+            table = np.fromfile(path_diag, dtype="<f8").reshape(-1, d + k + 4)
+            extra = {
+                "diag": table[:, :d],
+                "active": table[:, d : d + k] != 0,
+                "qp_status": table[:, d + k].astype(int),
+                "daqp_exitflag": table[:, d + k + 1].astype(int),
+                "residual": table[:, d + k + 2],
+                "least_violation": table[:, d + k + 3],
+            }
     median = p99 = None
     if repeat is not None:
         match = _TIMING.search(proc.stdout)
         if match is None:
             raise BuildError(f"no timing line in the driver's output: {proc.stdout!r}")
         median, p99 = int(match.group(1)), int(match.group(2))
-    return DriverResult(out[:, :q].copy(), out[:, q].astype(int), median, p99)
+    return DriverResult(out[:, :q].copy(), out[:, q].astype(int), median, p99, **extra)
 
 
 def time_export(
