@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="small samples, no reproduce (rough numbers)"
     )
     bench.set_defaults(func=_bench)
+    from hocbf.export.command import add_parser as add_export
+
+    add_export(sub)
     return parser
 
 

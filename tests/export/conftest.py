@@ -38,7 +38,12 @@ def di_rows(n_rows: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     p = np.array([0.3, 0.2, 0.5]) + 0.1 * rng.normal(size=(n_rows, 3))
     return np.column_stack(
-        [rng.uniform(0, 5, n_rows), rng.normal(size=(n_rows, 4)), 4 * rng.normal(size=(n_rows, 2)), p]
+        [
+            rng.uniform(0, 5, n_rows),
+            rng.normal(size=(n_rows, 4)),
+            4 * rng.normal(size=(n_rows, 2)),
+            p,
+        ]
     )
 
 

@@ -149,9 +149,7 @@ def arm_qp55(u_max: float = 5.0) -> StandIn:
     def in_x(e: ca.SX) -> ca.SX:
         e = ca.substitute(e, barrier.delta, ones_b)
         e = ca.substitute(e, energy.energy.delta, ones_e)
-        e = ca.substitute(
-            e, ca.vertcat(*feas.bound_symbols), ca.vertcat(lo, hi, dlo, dhi)
-        )
+        e = ca.substitute(e, ca.vertcat(*feas.bound_symbols), ca.vertcat(lo, hi, dlo, dhi))
         return ca.substitute(e, system.x, x)
 
     a, c = in_x(barrier.a_expr), in_x(barrier.c_expr)

@@ -38,7 +38,12 @@ def _valgrind(export) -> list[str]:
 def _heap_allocs(export, rows, tmp_path) -> int:
     rows.astype("<f8").tofile(tmp_path / "in.f64")
     proc = subprocess.run(
-        [*_valgrind(export), str(export.driver), str(tmp_path / "in.f64"), str(tmp_path / "out.f64")],
+        [
+            *_valgrind(export),
+            str(export.driver),
+            str(tmp_path / "in.f64"),
+            str(tmp_path / "out.f64"),
+        ],
         capture_output=True,
         text=True,
     )
@@ -76,7 +81,10 @@ def test_memcheck_clean_with_daqp_from_its_sources(tmp_path):
 
     standin = arm_qp55()
     export = export_c(
-        standin.step, tmp_path, "arm_src", daqp=os.environ["HOCBF_DAQP_SOURCE"],
+        standin.step,
+        tmp_path,
+        "arm_src",
+        daqp=os.environ["HOCBF_DAQP_SOURCE"],
         **standin.export_kwargs(),
     )
     build(export, jobs=2)

@@ -61,8 +61,15 @@ def check_step(
         raise DimensionError(f"H must be (nz, nz) with nz >= q = {q}, got {step.size_out(0)}")
     k = step.size2_out(2)
     d = step.numel_out(8)
-    expected_out = {1: (nz, 1), 2: (nz, k), 3: (nz + k, 1), 4: (nz + k, 1), 5: (1, 1),
-                    6: (q, 1), 7: (2, 1)}
+    expected_out = {
+        1: (nz, 1),
+        2: (nz, k),
+        3: (nz + k, 1),
+        4: (nz + k, 1),
+        5: (1, 1),
+        6: (q, 1),
+        7: (2, 1),
+    }
     for i, shape in expected_out.items():
         got = step.size_out(i)
         if got != shape and not (shape[1] == 1 and got == (1, shape[0])):

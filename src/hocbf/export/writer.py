@@ -48,6 +48,33 @@ class Export:
         """The driver executable ``make`` builds."""
         return self.directory / f"{self.name}_driver"
 
+    @classmethod
+    def load(cls, directory: str | Path) -> Export:
+        """The export in ``directory``, read from the ``export.json`` it holds."""
+        folder = Path(directory).expanduser().resolve()
+        try:
+            meta = json.loads((folder / "export.json").read_text())
+        except FileNotFoundError:
+            raise ExportError(f"{folder} holds no export.json; is it an export folder?") from None
+        daqp = meta["daqp"]
+        location = DaqpLocation(
+            Path(daqp["include"]),
+            Path(daqp["library"]) if daqp["library"] else None,
+            Path(daqp["source"]) if daqp.get("source") else None,
+            bool(daqp["new_api"]),
+            daqp["version"],
+        )
+        work = meta["work"]
+        return cls(
+            folder,
+            meta["name"],
+            StepShape(**meta["sizes"]),
+            location,
+            int(meta["code_bytes"]),
+            int(work["sz_w"]),
+            int(work["sz_iw"]),
+        )
+
     @property
     def row_in(self) -> int:
         """Floats per driver input row: 1 + n + q + n_p."""
@@ -146,10 +173,17 @@ def export_c(
         "sizes": shape.__dict__,
         "diag": [{"name": n, "start": a, "stop": b} for n, a, b in layout],
         "settings_values": settings.tolist(),
-        "bounds": {k: v.tolist() for k, v in zip(
-            ("lower", "upper", "lower_rate", "upper_rate"), bounds, strict=True)},
-        "daqp": {"version": location.version, "include": str(location.include_dir),
-                 "library": str(location.library or ""), "new_api": location.new_api},
+        "bounds": {
+            k: v.tolist()
+            for k, v in zip(("lower", "upper", "lower_rate", "upper_rate"), bounds, strict=True)
+        },
+        "daqp": {
+            "version": location.version,
+            "include": str(location.include_dir),
+            "library": str(location.library or ""),
+            "source": str(location.source_dir or ""),
+            "new_api": location.new_api,
+        },
         "code_bytes": code_bytes,
         "work": sizes,
     }
@@ -205,9 +239,9 @@ def _template_values(name, shape, layout, location, sizes, settings, bounds, d_p
     from hocbf import __version__
 
     upper = name.upper()
-    table = "\n".join(
-        f" *   {label:<20s} diag[{a}:{b}]" for label, a, b in layout
-    ) or " *   (empty)"
+    table = (
+        "\n".join(f" *   {label:<20s} diag[{a}:{b}]" for label, a, b in layout) or " *   (empty)"
+    )
     defines = "\n".join(
         f"#define {upper}_DIAG_{label.upper()}_OFFSET {a}\n"
         f"#define {upper}_DIAG_{label.upper()}_SIZE {b - a}"
