@@ -188,20 +188,22 @@ def arm_qp55(u_max: float = 5.0) -> StandIn:
     )
 
 
-def evaluate_rows(standin: StandIn, rows: np.ndarray) -> list[list[np.ndarray]]:
-    """The step's outputs at each driver row [t, x, u_nom, p] (one mapped call)."""
+def evaluate_rows(
+    standin: StandIn, rows: np.ndarray, bounds: np.ndarray | None = None
+) -> list[list[np.ndarray]]:
+    """The step's outputs at each driver row [t, x, u_nom, p] (one mapped call); bounds
+    (N, 4 q) [lower, upper, lower_rate, upper_rate] per row, or the stand-in's box."""
     n, q, n_p = standin.n_states, standin.n_controls, standin.n_params
     N = rows.shape[0]
     step = standin.step.map(N)
-    zeros = np.zeros((q, N))
+    if bounds is None:
+        zeros = np.zeros(q)
+        bounds = np.tile(np.concatenate([standin.lower, standin.upper, zeros, zeros]), (N, 1))
     args = [
         rows[:, 0][None, :],
         rows[:, 1 : 1 + n].T,
         rows[:, 1 + n : 1 + n + q].T,
-        np.tile(standin.lower[:, None], (1, N)),
-        np.tile(standin.upper[:, None], (1, N)),
-        zeros,
-        zeros,
+        *(bounds[:, i * q : (i + 1) * q].T for i in range(4)),
         rows[:, 1 + n + q :].T.reshape(n_p, N),
         np.tile(standin.settings_values[:, None], (1, N)).reshape(standin.n_settings, N),
     ]
@@ -216,9 +218,11 @@ def evaluate_rows(standin: StandIn, rows: np.ndarray) -> list[list[np.ndarray]]:
     return per_row
 
 
-def reference_rows(standin: StandIn, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def reference_rows(
+    standin: StandIn, rows: np.ndarray, bounds: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """:func:`reference_step` on every row: u (N, q) (NaN for fallback rows), codes (N,)."""
-    results = [_reference(standin, out) for out in evaluate_rows(standin, rows)]
+    results = [_reference(standin, out) for out in evaluate_rows(standin, rows, bounds)]
     return np.array([r[0] for r in results]), np.array([r[1] for r in results])
 
 

@@ -29,3 +29,22 @@ def test_double_integrator_matches_python_on_10000_states(di_export):
 def test_arm_qp55_matches_python_on_10000_states(arm_export):
     codes = _compare(*arm_export, arm_rows(10_000))
     assert {0, 1} <= set(codes.tolist())
+
+
+def test_arm_with_the_papers_time_varying_bound(arm_export):
+    """u_max(t) = 3.5 + 1.5 cos(2 pi t / 5) and its rate, set per step (--bounds)."""
+    from hocbf.scenarios.arm import time_varying_bound, time_varying_bound_rate
+
+    standin, export = arm_export
+    rows = arm_rows(3000, seed=16)
+    bounds = np.array(
+        [np.concatenate([*time_varying_bound(t), *time_varying_bound_rate(t)]) for t in rows[:, 0]]
+    )
+    result = run_driver(export, rows, bounds=bounds)
+    u_ref, codes = reference_rows(standin, rows, bounds)
+    np.testing.assert_array_equal(result.status, codes)
+    ok = codes == 0
+    np.testing.assert_allclose(result.u[ok], u_ref[ok], rtol=0, atol=1e-12)
+    assert np.all(np.abs(result.u) <= bounds[:, 3:6] + 1e-15)
+    # the bound moves: some optimal inputs sit beyond the smallest bound (2 N m)
+    assert np.any(np.abs(result.u[ok]) > 2.0 + 1e-9)

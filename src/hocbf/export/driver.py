@@ -64,6 +64,7 @@ def run_driver(
     repeat: int | None = None,
     prefix: list[str] | None = None,
     diag: bool = False,
+    bounds: np.ndarray | None = None,
 ) -> DriverResult:
     """Run the built driver on ``rows`` (N, 1 + n + q + n_p).
 
@@ -71,6 +72,8 @@ def run_driver(
         repeat: pass ``--repeat K`` and parse the timing line.
         prefix: a command to run the driver under (e.g. valgrind and its options).
         diag: pass ``--diag`` and read the diagnostics rows.
+        bounds: (N, 4 q) rows [lower, upper, lower_rate, upper_rate] per step
+            (``--bounds``), for time-varying bounds; None keeps the exported box.
     """
     rows = np.ascontiguousarray(rows, dtype="<f8")
     if rows.ndim != 2 or rows.shape[1] != export.row_in:
@@ -87,6 +90,15 @@ def run_driver(
             cmd += ["--repeat", str(int(repeat))]
         if diag:
             cmd += ["--diag", str(path_diag)]
+        if bounds is not None:
+            bounds = np.ascontiguousarray(bounds, dtype="<f8")
+            if bounds.shape != (rows.shape[0], 4 * q):
+                raise DimensionError(
+                    f"bounds must have shape (N, 4 q) = ({rows.shape[0]}, {4 * q}), "
+                    f"got {bounds.shape}"
+                )
+            bounds.tofile(Path(tmp) / "bounds.f64")
+            cmd += ["--bounds", str(Path(tmp) / "bounds.f64")]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"{' '.join(cmd)} exited {proc.returncode}:\n{proc.stderr}")
