@@ -48,3 +48,29 @@ def test_arm_with_the_papers_time_varying_bound(arm_export):
     assert np.all(np.abs(result.u) <= bounds[:, 3:6] + 1e-15)
     # the bound moves: some optimal inputs sit beyond the smallest bound (2 N m)
     assert np.any(np.abs(result.u[ok]) > 2.0 + 1e-9)
+
+
+def test_single_input_filter(tmp_path):
+    """nz = 1, one row: x' = u, b = 1 - x, alpha(b) = 2 b, |u| <= 1."""
+    import casadi as ca
+    from export_standins import IN_NAMES, OUT_NAMES, StandIn
+
+    from hocbf.export import build, export_c
+
+    t, x, u_nom, lo, hi, dlo, dhi = (ca.SX.sym(n) for n in IN_NAMES[:7])
+    p, s = ca.SX.sym("p", 0), ca.SX.sym("s", 0)
+    b = 1 - x
+    outs = [ca.SX(1.0), -u_nom, ca.SX(-1.0), ca.vertcat(lo, -2 * b), ca.vertcat(hi, ca.inf)]
+    outs += [ca.SX(1.0), ca.fmin(ca.fmax(u_nom, lo), hi), ca.vertcat(0.0, 1.0), b]
+    step = ca.Function("one", [t, x, u_nom, lo, hi, dlo, dhi, p, s], outs, IN_NAMES, OUT_NAMES)
+    standin = StandIn(step, 1, 1, 0, 0, np.zeros(0), np.array([-1.0]), np.array([1.0]))
+    export = export_c(step, tmp_path, "one_filter", **standin.export_kwargs())
+    build(export)
+    rng = np.random.default_rng(17)
+    rows = np.column_stack([np.zeros(2000), rng.uniform(-1, 2, 2000), rng.normal(size=2000) * 2])
+    result = run_driver(export, rows)
+    u_ref, codes = reference_rows(standin, rows)
+    np.testing.assert_array_equal(result.status, codes)
+    assert {0, 1} <= set(codes.tolist())
+    ok = codes == 0
+    np.testing.assert_allclose(result.u[ok], u_ref[ok], rtol=0, atol=1e-12)
