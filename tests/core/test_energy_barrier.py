@@ -74,3 +74,73 @@ def test_energy_barrier_needs_euler_lagrange_system():
     bar = HOCBF(di, disc_obstacle((0, 0), 1.0), [Linear(1.0), Linear(1.0)])
     with pytest.raises(TypeError, match="EulerLagrangeSystem"):
         EnergyBarrier(bar, 1.0)
+
+
+# -- gravity, damping and an input matrix -------------------------------------------------
+B_CONST = np.array([[1.0, 0.2, 0.0], [0.0, 0.8, -0.3], [0.1, 0.0, 1.5]])  # full rank
+
+
+def potential(q):
+    return 3.0 * ca.cos(q[0]) + 1.2 * ca.sin(q[0] + q[1]) + 0.4 * q[2] ** 2
+
+
+def damping(q, qd):
+    return ca.vertcat(0.5 * qd[0], 0.2 * qd[1] * (1 + q[0] ** 2), 0.9 * qd[2])
+
+
+GRAVITY_SYSTEM = EulerLagrangeSystem(
+    random_mass, None, 3, "random_el_g", potential=potential, input_matrix=B_CONST,
+    damping=damping,
+)
+G_POSITION = HOCBF(
+    GRAVITY_SYSTEM, lambda x: ca.sin(x[0]) + x[1] * x[2] - 0.3, [Linear(2.0), Linear(1.0)]
+)
+G_ENERGY = EnergyBarrier(G_POSITION, alpha_e=1.7)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_energy_lie_derivatives_with_gravity_damping_and_B(seed):
+    # d/dt b_D = -q'^T B u + q'^T (G + D) + alpha_e L_f b when M' - 2C is skew
+    x = np.random.default_rng(100 + seed).uniform(-2, 2, 6)
+    q, qd = x[:3], x[3:]
+    Lf_bD, Lg_bD = Lie_terms(G_ENERGY.energy, x)
+    Lf_b, _ = Lie_terms(G_POSITION, x)
+    G = GRAVITY_SYSTEM.gravity_force(q)
+    D = GRAVITY_SYSTEM.damping_force(q, qd)
+    np.testing.assert_allclose(Lg_bD, -qd @ B_CONST, rtol=1e-9, atol=1e-9)
+    assert Lf_bD == pytest.approx(1.7 * Lf_b + qd @ (G + D), rel=1e-9, abs=1e-9)
+
+
+def test_energy_barrier_refuses_a_coriolis_matrix_that_is_not_skew():
+    from hocbf.core.euler_lagrange import christoffel_coriolis
+
+    def bad_coriolis(q, qd):  # adds a symmetric part diag(qd) to M' - 2C
+        return christoffel_coriolis(random_mass(q), q, qd) + ca.diag(qd)
+
+    system = EulerLagrangeSystem(random_mass, bad_coriolis, 3, "not_skew")
+    bar = HOCBF(system, lambda x: ca.sin(x[0]) - 0.3, [Linear(2.0), Linear(1.0)])
+    with pytest.raises(ValueError, match="skew"):
+        EnergyBarrier(bar, 1.0)
+
+
+def test_energy_barrier_refuses_an_underactuated_system():
+    system = EulerLagrangeSystem(random_mass, None, 3, "under", input_matrix=np.eye(3)[:, :2])
+    bar = HOCBF(system, lambda x: ca.sin(x[0]) - 0.3, [Linear(2.0), Linear(1.0)])
+    with pytest.raises(ValueError, match="full actuation"):
+        EnergyBarrier(bar, 1.0)
+
+
+def test_energy_barrier_warns_when_the_box_cannot_hold_gravity():
+    # |dV/dq_0| = 3 |sin q_0| exceeds 0.1 at most sample states
+    tight = InputBounds(-0.1 * np.ones(3), 0.1 * np.ones(3))
+    with pytest.warns(UserWarning, match="gravity"):
+        EnergyBarrier(G_POSITION, 1.7, bounds=tight)
+
+
+def test_gravity_compensation_margin_is_the_distance_to_the_box():
+    wide = InputBounds(-100 * np.ones(3), 100 * np.ones(3))
+    q = np.array([0.4, -0.3, 0.8])
+    ug = np.linalg.solve(B_CONST, GRAVITY_SYSTEM.gravity_force(q))
+    margin, joint = G_ENERGY.gravity_compensation_margin(wide, q[None, :])
+    assert margin == pytest.approx(100 - np.abs(ug).max())
+    assert joint == int(np.argmax(np.abs(ug)))

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import warnings
+
 import casadi as ca
+import numpy as np
 
 from hocbf.core.barrier import HOCBF
+from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear, Power
 from hocbf.core.euler_lagrange import EulerLagrangeSystem
 from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
+from hocbf.errors import ModelParameterError
+
+# Relative tolerance of the M' - 2C skew check at sample states.
+_SKEW_TOL = 1e-8
 
 
 class EnergyBarrier:
@@ -18,8 +26,23 @@ class EnergyBarrier:
     constraint derived from b_D: eq. (18) applied to b_D by default, or eq. (54) as
     printed with ``form=FeasibilityForm.EQ54`` (PAPER-NOTES item 2).
 
-    By M' - 2C skew, L_f b_D = alpha_e L_f b and L_g b_D = -qd^T (eq. 52); here both are
-    computed by automatic differentiation and the identity is tested, not assumed.
+    For ``M q'' + C q' + G + D = B u`` with M' - 2C skew,
+
+        L_f b_D = alpha_e L_f b + q'^T (G + D),    L_g b_D = -q'^T B,
+
+    which is eq. (52) when G = D = 0 and B = I. Both are computed by automatic
+    differentiation (the identity is tested, not assumed). Conditions, checked here:
+
+    * M' - 2C skew-symmetric (checked at sample states; ModelParameterError otherwise):
+      without it L_f b_D carries -1/2 q'^T (M' - 2C) q' and eq. (54) no longer means what
+      the paper derives.
+    * Full actuation, rank B(q) = n_dof (checked at sample states; ModelParameterError):
+      otherwise some q' != 0 has q'^T B = 0, b_D's condition does not depend on u there
+      and b_D is not a CBF (an underactuated cart-pole cannot use this barrier).
+    * With gravity, the box must hold the arm still: u_g = B^+ G(q) inside the bounds
+      wherever the arm may rest (at rest L_g b_D = 0 and the position row needs
+      d b/dq M^{-1} (B u - G) >= 0). Pass ``bounds`` to check this at the sample states
+      (a warning names the worst joint); it is not a theorem-level check.
 
     Args:
         barrier: HOCBF of b(q) (units m^2 for the arm's obstacles).
@@ -27,6 +50,8 @@ class EnergyBarrier:
         alpha: class-K function of b_D's own condition (eq. 53); Linear(1.0) by default,
             since the paper does not state it.
         form: which feasibility form to build.
+        bounds: optional input box; if given, gravity compensation inside it is checked.
+        n_samples: random states (standard normal, seeded) for the structural checks.
     """
 
     def __init__(
@@ -35,6 +60,8 @@ class EnergyBarrier:
         alpha_e: float,
         alpha: Linear | Power | None = None,
         form: FeasibilityForm = FeasibilityForm.EQ18,
+        bounds: InputBounds | None = None,
+        n_samples: int = 8,
     ) -> None:
         system = barrier.system
         if not isinstance(system, EulerLagrangeSystem):
@@ -45,6 +72,8 @@ class EnergyBarrier:
         alpha_e = float(alpha_e)
         if not alpha_e > 0:
             raise ValueError(f"alpha_e must be > 0, got {alpha_e!r}")
+        samples = np.random.default_rng(1).standard_normal((n_samples, system.n_states))
+        _check_structure(system, samples)
         self.barrier = barrier
         self.alpha_e = alpha_e
         self.alpha = alpha if alpha is not None else Linear(1.0)
@@ -59,6 +88,30 @@ class EnergyBarrier:
         )
         self.feasibility = FeasibilityConstraint(self.energy, form)
         self.name = barrier.name
+        if bounds is not None and system.has_gravity:
+            margin, joint = self.gravity_compensation_margin(bounds, samples[:, : system.n_dof])
+            if margin < 0:
+                warnings.warn(
+                    f"EnergyBarrier '{barrier.name}': holding the arm against gravity needs "
+                    f"more than the bounds allow on input {joint} (short by {-margin:.3g} at "
+                    "a sample state); QP (55) can be infeasible at rest near the boundary",
+                    stacklevel=2,
+                )
+
+    def gravity_compensation_margin(self, bounds: InputBounds, qs: np.ndarray) -> tuple[float, int]:
+        """Smallest distance of u_g = B^+ G(q) to the box at t = 0 over q in qs (k, n_dof), and its input.
+
+        Negative: gravity compensation lies outside the box at some q. Units of u.
+        """
+        system = self.system
+        lo, hi = bounds.at(0.0)
+        worst, joint = np.inf, 0
+        for q in np.atleast_2d(qs):
+            ug = np.linalg.pinv(system.input_matrix(q)) @ system.gravity_force(q)
+            m = np.minimum(hi - ug, ug - lo)
+            if m.min() < worst:
+                worst, joint = float(m.min()), int(np.argmin(m))
+        return worst, joint
 
     @property
     def system(self) -> EulerLagrangeSystem:
@@ -72,4 +125,22 @@ class EnergyBarrier:
         return (
             f"EnergyBarrier({self.barrier.name!r}, alpha_e={self.alpha_e}, alpha={self.alpha}, "
             f"form={self.feasibility.form.value})"
+        )
+
+
+def _check_structure(system: EulerLagrangeSystem, samples: np.ndarray) -> None:
+    """The energy barrier's conditions: M' - 2C skew and rank B = n_dof at the samples."""
+    defect = system.skew_defect(samples)
+    if defect > _SKEW_TOL:
+        raise ModelParameterError(
+            f"EnergyBarrier needs M' - 2C skew-symmetric on system '{system.name}', but "
+            f"(M' - 2C) + (M' - 2C)^T reaches {defect:.3g} (relative) at a sample state; "
+            "pass coriolis=None to derive C from Christoffel symbols"
+        )
+    rank = system.actuation_rank(samples)
+    if rank < system.n_dof:
+        raise ModelParameterError(
+            f"EnergyBarrier needs full actuation (rank B(q) = n_dof = {system.n_dof}) on "
+            f"system '{system.name}', got rank {rank}: some joint velocities cannot be "
+            "braked, so b_D is not a control barrier function there"
         )
