@@ -99,7 +99,9 @@ class EnergyBarrier:
                 )
 
     def gravity_compensation_margin(self, bounds: InputBounds, qs: np.ndarray) -> tuple[float, int]:
-        """Smallest distance of u_g = B^+ G(q) to the box at t = 0 over q in qs (k, n_dof), and its input.
+        """Smallest distance of u_g = B^+ G(q) to the box (at t = 0) over q in qs (k, n_dof).
+
+        Returns (margin, index of the input where it occurs).
 
         Negative: gravity compensation lies outside the box at some q. Units of u.
         """

@@ -19,7 +19,7 @@ import numpy as np
 
 from hocbf.core.symbolic import as_vector, check_shape, to_sx
 from hocbf.core.system import ControlAffineSystem
-from hocbf.errors import DimensionError, ModelParameterError
+from hocbf.errors import DimensionError
 
 
 def christoffel_coriolis(M: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
@@ -239,14 +239,3 @@ class EulerLagrangeSystem(ControlAffineSystem):
             int(np.linalg.matrix_rank(self.input_matrix(s[: self.n_dof])))
             for s in np.atleast_2d(states)
         )
-
-    def check_mass(self, states: np.ndarray) -> None:
-        """Raise ModelParameterError unless M(q) is symmetric positive definite at the states."""
-        for s in np.atleast_2d(states):
-            M = self.mass(s[: self.n_dof])
-            if not np.allclose(M, M.T, atol=1e-9 * max(1.0, np.abs(M).max())):
-                raise ModelParameterError(f"{self.name}: M(q) is not symmetric at q = {s[:self.n_dof]}")
-            if np.linalg.eigvalsh(M).min() <= 0:
-                raise ModelParameterError(
-                    f"{self.name}: M(q) is not positive definite at q = {s[: self.n_dof]}"
-                )
