@@ -19,7 +19,7 @@ import numpy as np
 
 from hocbf.core.symbolic import as_vector, check_shape, to_sx
 from hocbf.core.system import ControlAffineSystem
-from hocbf.errors import DimensionError
+from hocbf.errors import DimensionError, ModelParameterError
 
 
 def christoffel_coriolis(M: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
@@ -71,6 +71,18 @@ def _vector(value: Any, n: int, what: str) -> ca.SX:
     return check_shape(expr, (n, 1), what)
 
 
+def _check_equal(diff: ca.Function, n: int, name: str) -> None:
+    """coriolis_force must equal C q' (relative 1e-9 at seeded sample states)."""
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        d, ref = (np.asarray(v, dtype=float) for v in diff(*rng.standard_normal((2, n))))
+        if np.max(np.abs(d)) > 1e-9 * max(1.0, np.max(np.abs(ref))):
+            raise ModelParameterError(
+                f"{name}: coriolis_force(q, qd) differs from C(q, qd) qd by "
+                f"{np.max(np.abs(d)):.3g}; they must describe the same forces"
+            )
+
+
 class EulerLagrangeSystem(ControlAffineSystem):
     """A mechanical system ``M q'' + C q' + G + D = B u`` with state x = [q, q'] (2 n_dof,).
 
@@ -88,6 +100,9 @@ class EulerLagrangeSystem(ControlAffineSystem):
         damping: callable (q, q') -> D(q, q') (n_dof,), the dissipative force (already
             multiplied by q', e.g. D = diag(c) q'); None: 0.
         potential: callable q -> V(q) (scalar, J); then G = dV/dq. Not with ``gravity``.
+        coriolis_force: callable (q, q') -> C(q, q') q' (n_dof,), used in the drift instead
+            of the product C q' when it is cheaper (e.g. a recursive Newton-Euler term);
+            it must equal C q' (checked at sample states, ModelParameterError otherwise).
 
     Attributes:
         q, qd: the halves of ``x``; M_expr, C_expr, G_expr (n, 1), D_expr (n, 1),
@@ -104,6 +119,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
         input_matrix: Callable[[ca.SX], Any] | Any = None,
         damping: Callable[[ca.SX, ca.SX], Any] | None = None,
         potential: Callable[[ca.SX], Any] | None = None,
+        coriolis_force: Callable[[ca.SX, ca.SX], Any] | None = None,
     ) -> None:
         if isinstance(n_dof, bool) or int(n_dof) != n_dof or n_dof < 1:
             raise DimensionError(f"n_dof must be a positive integer, got {n_dof!r}")
@@ -141,8 +157,13 @@ class EulerLagrangeSystem(ControlAffineSystem):
                     f"got {B.shape}"
                 )
         n_u = B.shape[1]
+        Cqd = ca.mtimes(C, qd)
+        if coriolis_force is not None:
+            given = _vector(coriolis_force(q, qd), n, "C(q, qd) qd")
+            _check_equal(ca.Function("c", [q, qd], [given - Cqd, Cqd]), n, name)
+            Cqd = given
         # One factorisation of M for the drift and all columns of B.
-        sol = ldl_solve(M, ca.horzcat(-(ca.mtimes(C, qd) + G + D), B))
+        sol = ldl_solve(M, ca.horzcat(-(Cqd + G + D), B))
         self._parts = ca.Function(f"{name}_el", [q, qd], [M, C, G, D, B, sol[:, 0], sol[:, 1:]])
         cache: dict[str, Any] = {}
 

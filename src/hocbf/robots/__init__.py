@@ -1,0 +1,26 @@
+"""Manipulators from a URDF and barriers for robots (optional extra ``hocbf[urdf]``).
+
+``Manipulator.from_urdf(path)`` gives an :class:`~hocbf.EulerLagrangeSystem` with M, C,
+gravity and the URDF's limits; :mod:`hocbf.robots.barriers` builds joint-limit and
+obstacle barriers (points and capsules against spheres and half-spaces) for it.
+"""
+
+from hocbf.robots.barriers import (
+    Capsule,
+    Point,
+    halfspace_barriers,
+    joint_limit_barriers,
+    sphere_barriers,
+    sphere_barriers_param,
+)
+from hocbf.robots.manipulator import Manipulator
+
+__all__ = [
+    "Capsule",
+    "Manipulator",
+    "Point",
+    "halfspace_barriers",
+    "joint_limit_barriers",
+    "sphere_barriers",
+    "sphere_barriers_param",
+]
