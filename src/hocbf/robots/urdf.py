@@ -109,11 +109,18 @@ def select_joints(infos: list[JointInfo], joints: list[str] | None) -> list[Join
 
 
 def freeze_unselected(root: ET.Element, selected: list[str]) -> str:
-    """The URDF text with every movable joint outside ``selected`` made fixed (at q = 0)."""
+    """The URDF text with every movable joint outside ``selected`` made fixed (at q = 0).
+
+    A joint or inertial without <origin> gets the identity one the URDF format defines as
+    default (the backend needs it written out).
+    """
     root = ET.fromstring(ET.tostring(root))  # a copy
     for j in root.findall("joint"):
         if j.get("type") in _MOVABLE and j.get("name") not in selected:
             j.set("type", "fixed")
+    for elem in [*root.findall("joint"), *root.findall("link/inertial")]:
+        if elem.find("origin") is None:
+            ET.SubElement(elem, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
     return ET.tostring(root, encoding="unicode")
 
 
