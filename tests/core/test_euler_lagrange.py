@@ -15,9 +15,7 @@ def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81):
 
     def mass(q):
         c = ca.cos(q[1])
-        return ca.vertcat(
-            ca.horzcat(mc + mp, mp * ell * c), ca.horzcat(mp * ell * c, mp * ell**2)
-        )
+        return ca.vertcat(ca.horzcat(mc + mp, mp * ell * c), ca.horzcat(mp * ell * c, mp * ell**2))
 
     def potential(q):
         return mp * grav * ell * ca.cos(q[1])
@@ -42,7 +40,10 @@ def test_cart_pole_matches_its_textbook_equations():
 def test_dynamics_solve_the_full_equation_of_motion():
     B = np.array([[1.0, 0.5], [0.0, 2.0], [0.3, -1.0]])
     system = EulerLagrangeSystem(
-        PlanarArm3().mass_expr, PlanarArm3().coriolis_expr, 3, "arm_g",
+        PlanarArm3().mass_expr,
+        PlanarArm3().coriolis_expr,
+        3,
+        "arm_g",
         gravity=lambda q: ca.vertcat(ca.sin(q[0]), 2 * ca.cos(q[1]), q[2]),
         input_matrix=lambda q: B * (1 + 0 * q[0]),
         damping=lambda q, qd: 0.3 * qd,

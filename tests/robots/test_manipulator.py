@@ -47,7 +47,11 @@ def _pin_terms(pin_panda, q, qd):
     pin, model, data = pin_panda
     M = pin.crba(model, data, q)
     M = np.triu(M) + np.triu(M, 1).T
-    return M, pin.nonLinearEffects(model, data, q, qd), pin.computeGeneralizedGravity(model, data, q)
+    return (
+        M,
+        pin.nonLinearEffects(model, data, q, qd),
+        pin.computeGeneralizedGravity(model, data, q),
+    )
 
 
 def test_panda_mass_matrix_equals_pinocchio(panda, pin_panda):
@@ -112,7 +116,9 @@ def test_unselected_joints_are_frozen_at_zero(panda):
     assert six.n_dof == 6
     for x in STATES7:
         q7 = np.r_[x[:6], 0.0]
-        np.testing.assert_allclose(six.system.mass(x[:6]), panda.system.mass(q7)[:6, :6], atol=1e-12)
+        np.testing.assert_allclose(
+            six.system.mass(x[:6]), panda.system.mass(q7)[:6, :6], atol=1e-12
+        )
 
 
 PRISMATIC = """<robot name="slider">

@@ -153,8 +153,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
                 B = B.T
             if B.shape[0] != n or B.shape[1] < 1:
                 raise DimensionError(
-                    f"B(q) must have shape (n_dof, n_u) = ({n}, n_u) with n_u >= 1, "
-                    f"got {B.shape}"
+                    f"B(q) must have shape (n_dof, n_u) = ({n}, n_u) with n_u >= 1, got {B.shape}"
                 )
         n_u = B.shape[1]
         Cqd = ca.mtimes(C, qd)
@@ -181,8 +180,9 @@ class EulerLagrangeSystem(ControlAffineSystem):
         self.has_gravity = gravity is not None or potential is not None
         self.has_damping = damping is not None
         self._numeric = ca.Function(
-            f"{name}_terms", [self.x], [self.M_expr, self.C_expr, self.G_expr, self.D_expr,
-                                        self.B_expr]
+            f"{name}_terms",
+            [self.x],
+            [self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr],
         )
 
     @classmethod

@@ -102,7 +102,9 @@ def _wrap(robot: Manipulator, expr: Callable[..., ca.SX], n_params: int, name: s
 
     def check(x: Any) -> None:
         if x.numel() != n_states or 1 not in x.shape:
-            raise DimensionError(f"{name}: x must be the ({n_states}, 1) state [q, qd], got {x.shape}")
+            raise DimensionError(
+                f"{name}: x must be the ({n_states}, 1) state [q, qd], got {x.shape}"
+            )
 
     if n_params == 0:
 
@@ -139,8 +141,9 @@ def sphere_barriers(
     out = []
     for body, hp in zip(bodies, params, strict=True):
         p = ca.DM(np.r_[c, r])
-        out.append(_wrap(robot, lambda x, _p, hp=hp, p=p: hp(x, p), 0,
-                         f"sphere_{_body_name(body)}"))
+        out.append(
+            _wrap(robot, lambda x, _p, hp=hp, p=p: hp(x, p), 0, f"sphere_{_body_name(body)}")
+        )
     return out
 
 
@@ -182,9 +185,12 @@ def halfspace_barriers(
         if isinstance(body, Point):
             ends = [(body.frame, body.offset, body.frame)]
         else:
-            ends = [(body.frame_a, body.offset_a, body.frame_a),
-                    (body.frame_b, body.offset_b, body.frame_b)]
+            ends = [
+                (body.frame_a, body.offset_a, body.frame_a),
+                (body.frame_b, body.offset_b, body.frame_b),
+            ]
         for frame, off, label in ends:
+
             def expr(x: ca.SX, _p: ca.SX, frame=frame, off=off, rb=body.radius) -> ca.SX:
                 return ca.dot(ca.DM(nv), robot.frame_position(frame, x[:n], off)) - d - rb
 

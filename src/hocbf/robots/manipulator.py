@@ -137,26 +137,35 @@ class Manipulator:
             if unknown:
                 raise ModelParameterError(f"frames {unknown} are not links of the URDF: {links}")
         kd = _kindyn(freeze_unselected(root, names), names, g)
-        return cls(kd, chosen, links if frames is None else list(frames),
-                   root.get("name", "robot"), coriolis)
+        return cls(
+            kd,
+            chosen,
+            links if frames is None else list(frames),
+            root.get("name", "robot"),
+            coriolis,
+        )
 
     # -- limits ---------------------------------------------------------------------
     @property
     def bounds(self) -> InputBounds:
         """The torque box |u_i| <= effort_i (N m) from the URDF's effort limits."""
-        bad = [n for n, e in zip(self.joint_names, self.effort_limits, strict=True)
-               if not (math.isfinite(e) and e > 0)]
+        bad = [
+            n
+            for n, e in zip(self.joint_names, self.effort_limits, strict=True)
+            if not (math.isfinite(e) and e > 0)
+        ]
         if bad:
             raise ModelParameterError(f"joints {bad} have no positive effort limit in the URDF")
         return InputBounds(-self.effort_limits, self.effort_limits)
 
     def sample_states(self, k: int, seed: int = 0) -> np.ndarray:
-        """k states (k, 2n): q uniform within the limits (|q| <= pi where unlimited), q' ~ N(0, 1)."""
+        """k states (k, 2n): q uniform within the limits (|q| <= pi if unlimited), q' ~ N(0, 1)."""
         rng = np.random.default_rng(seed)
         lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
         hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
-        return np.hstack([rng.uniform(lo, hi, (k, self.n_dof)),
-                          rng.standard_normal((k, self.n_dof))])
+        return np.hstack(
+            [rng.uniform(lo, hi, (k, self.n_dof)), rng.standard_normal((k, self.n_dof))]
+        )
 
     # -- kinematics -----------------------------------------------------------------
     def frame_pose(self, name: str, q: Any) -> Any:
