@@ -144,3 +144,15 @@ def test_gravity_compensation_margin_is_the_distance_to_the_box():
     margin, joint = G_ENERGY.gravity_compensation_margin(wide, q[None, :])
     assert margin == pytest.approx(100 - np.abs(ug).max())
     assert joint == int(np.argmax(np.abs(ug)))
+
+
+def test_gravity_check_uses_the_given_rest_states():
+    # at q = 0, G = (1.2, 1.2, 0) and u_g = B^-1 G lies inside a 2 N m box: no warning
+    import warnings
+
+    box = InputBounds(-2 * np.ones(3), 2 * np.ones(3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        EnergyBarrier(G_POSITION, 1.7, bounds=box, rest_states=np.zeros((1, 3)))
+    with pytest.warns(UserWarning, match="gravity"):
+        EnergyBarrier(G_POSITION, 1.7, bounds=box, rest_states=np.full((1, 3), 1.5))

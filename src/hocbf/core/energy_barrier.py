@@ -50,7 +50,9 @@ class EnergyBarrier:
         alpha: class-K function of b_D's own condition (eq. 53); Linear(1.0) by default,
             since the paper does not state it.
         form: which feasibility form to build.
-        bounds: optional input box; if given, gravity compensation inside it is checked.
+        bounds: optional input box; if given, gravity compensation inside it is checked
+            at ``rest_states`` (k, n_dof) joint positions, default the random samples.
+        rest_states: where the arm may rest, for that check (e.g. its reference path).
         n_samples: random states (standard normal, seeded) for the structural checks.
     """
 
@@ -62,6 +64,7 @@ class EnergyBarrier:
         form: FeasibilityForm = FeasibilityForm.EQ18,
         bounds: InputBounds | None = None,
         n_samples: int = 8,
+        rest_states: np.ndarray | None = None,
     ) -> None:
         system = barrier.system
         if not isinstance(system, EulerLagrangeSystem):
@@ -89,7 +92,8 @@ class EnergyBarrier:
         self.feasibility = FeasibilityConstraint(self.energy, form)
         self.name = barrier.name
         if bounds is not None and system.has_gravity:
-            margin, joint = self.gravity_compensation_margin(bounds, samples[:, : system.n_dof])
+            qs = samples[:, : system.n_dof] if rest_states is None else rest_states
+            margin, joint = self.gravity_compensation_margin(bounds, qs)
             if margin < 0:
                 warnings.warn(
                     f"EnergyBarrier '{barrier.name}': holding the arm against gravity needs "
