@@ -84,13 +84,14 @@ def c_eval(fn: ca.Function, n: int) -> tuple[float, float]:
 
 
 def terms(robot: Manipulator):
-    """(HOCBF row, EnergyBarrier, build seconds) for the tip-vs-sphere barrier."""
+    """(HOCBF row, EnergyBarrier by AD, by closed form, build s) for tip vs sphere."""
     tip = "panda_tcp" if "panda_tcp" in robot.frames else "tip"
     t0 = time.perf_counter()
     (h,) = sphere_barriers(robot, [Point(tip)], *SPHERE)
     row = hocbf.HOCBF(robot.system, h, [hocbf.Linear(10.0), hocbf.Linear(10.0)])
     energy = hocbf.EnergyBarrier(row, 2.0)
-    return row, energy, time.perf_counter() - t0
+    closed = hocbf.EnergyBarrier(row, 2.0, closed_form=True)
+    return row, energy, closed, time.perf_counter() - t0
 
 
 def feasibility_fn(energy: hocbf.EnergyBarrier) -> ca.Function:
@@ -111,13 +112,14 @@ def panda_part(n: int) -> None:
     robot = Manipulator.from_urdf(PANDA)
     print(f"from_urdf: {time.perf_counter() - t0:.3f} s")
     s = robot.system
-    row, energy, build = terms(robot)
+    row, energy, closed, build = terms(robot)
     print(f"HOCBF row + EnergyBarrier build: {build:.3f} s")
     fns = {
         "M(q)": ca.Function("M", [s.x], [s.M_expr]),
         "f, g": ca.Function("fg", [s.x], [s.f_expr, s.g_expr]),
         "HOCBF row (a, c)": row.constraint_function,
         "QP (55) terms": feasibility_fn(energy),
+        "QP (55) closed form": feasibility_fn(closed),
     }
     print(
         f"{'function':<20}{'SX instr':>10}{'cse':>10}{'gcc s':>8}{'C us':>8}"
@@ -175,13 +177,13 @@ def chain_part(ns: list[int], compile_ns: list[int], n: int, plot: str | None) -
     print("== chains (alternating z/y joint axes, generated in code)")
     print(
         f"{'n':>3}{'build s':>9}{'M':>8}{'f,g':>8}{'row':>8}{'row cse':>9}"
-        f"{'QP55':>9}{'QP55 cse':>10}{'gcc row s':>10}{'C row us':>10}"
+        f"{'QP55':>9}{'QP55 cse':>10}{'QP55 cf':>9}{'gcc row s':>10}{'C row us':>10}"
     )
     rows = []
     for k in ns:
         t0 = time.perf_counter()
         robot = Manipulator.from_urdf(chain_urdf(k))
-        row, energy, _ = terms(robot)
+        row, energy, closed, _ = terms(robot)
         build = time.perf_counter() - t0
         s = robot.system
         sizes = [
@@ -190,10 +192,10 @@ def chain_part(ns: list[int], compile_ns: list[int], n: int, plot: str | None) -
             row.constraint_function.n_instructions(),
             with_cse(row.constraint_function).n_instructions(),
         ]
-        qp = feasibility_fn(energy)
-        sizes += [qp.n_instructions(), with_cse(qp).n_instructions()]
+        qp, qc = feasibility_fn(energy), feasibility_fn(closed)
+        sizes += [qp.n_instructions(), with_cse(qp).n_instructions(), qc.n_instructions()]
         line = f"{k:>3}{build:>9.2f}" + "".join(
-            f"{v:>{w}}" for v, w in zip(sizes, (8, 8, 8, 9, 9, 10), strict=True)
+            f"{v:>{w}}" for v, w in zip(sizes, (8, 8, 8, 9, 9, 10, 9), strict=True)
         )
         if k in compile_ns:
             g, c = c_eval(with_cse(row.constraint_function), n)
@@ -211,6 +213,7 @@ def chain_part(ns: list[int], compile_ns: list[int], n: int, plot: str | None) -
             (3, "HOCBF row"),
             (5, "QP (55) terms"),
             (6, "QP (55) terms, cse"),
+            (7, "QP (55) terms, closed form"),
         ):
             ax.loglog(arr[:, 0], arr[:, j], "o-", label=label)
         ax.loglog(arr[:, 0], arr[-1, 3] * (arr[:, 0] / arr[-1, 0]) ** 2, "k:", label="~ n^2")

@@ -55,7 +55,9 @@ def main(out: Path) -> None:
     row = hocbf.HOCBF(system, h, [hocbf.Linear(8.0), hocbf.Linear(8.0)], name="sphere")
     path = np.array([reference(t)[0] for t in np.linspace(0.0, T_MOVE, 21)])
     # alpha_e in J / m^2; the box is checked to hold the arm still along the reference
-    energy = hocbf.EnergyBarrier(row, alpha_e=20.0, bounds=bounds, rest_states=path)
+    energy = hocbf.EnergyBarrier(
+        row, alpha_e=20.0, bounds=bounds, rest_states=path, closed_form=True
+    )
     flt = hocbf.FeasibilityGuaranteedFilter(system, energy, bounds, k_F0=1.0, compile="vm")
 
     def nominal(t, x):

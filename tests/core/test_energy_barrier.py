@@ -156,3 +156,23 @@ def test_gravity_check_uses_the_given_rest_states():
         EnergyBarrier(G_POSITION, 1.7, bounds=box, rest_states=np.zeros((1, 3)))
     with pytest.warns(UserWarning, match="gravity"):
         EnergyBarrier(G_POSITION, 1.7, bounds=box, rest_states=np.full((1, 3), 1.5))
+
+
+@pytest.mark.parametrize("form", [FeasibilityForm.EQ18, FeasibilityForm.EQ54])
+def test_closed_form_feasibility_terms_equal_automatic_differentiation(form):
+    ad = EnergyBarrier(G_POSITION, 1.7, Linear(1.5), form)
+    cf = EnergyBarrier(G_POSITION, 1.7, Linear(1.5), form, closed_form=True)
+    s = GRAVITY_SYSTEM
+
+    def terms(barrier):
+        f = barrier.feasibility
+        return ca.Function(
+            "t", [s.x, f.source.delta, f.lower, f.upper],
+            [f.b_F_expr, f.Lf_b_F_expr, f.Lg_b_F_expr],
+        )
+
+    lo, hi = -np.array([5.0, 4.0, 3.0]), np.array([5.0, 4.0, 3.0])
+    for seed in range(5):
+        x = np.random.default_rng(200 + seed).uniform(-2, 2, 6)
+        for p, q in zip(terms(ad)(x, 0.7, lo, hi), terms(cf)(x, 0.7, lo, hi), strict=True):
+            np.testing.assert_allclose(np.asarray(q), np.asarray(p), rtol=1e-9, atol=1e-9)

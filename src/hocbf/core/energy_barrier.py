@@ -54,6 +54,11 @@ class EnergyBarrier:
             at ``rest_states`` (k, n_dof) joint positions, default the random samples.
         rest_states: where the arm may rest, for that check (e.g. its reference path).
         n_samples: random states (standard normal, seeded) for the structural checks.
+        closed_form: build b_F from the closed forms above instead of differentiating b_D
+            (valid because the conditions are checked; equal to round-off, and the QP (55)
+            terms of a 7-DOF arm shrink from 41.6k to 15.5k SX instructions,
+            docs/robots.md). Default False: automatic differentiation, as the paper's
+            reading is tested against.
     """
 
     def __init__(
@@ -65,6 +70,7 @@ class EnergyBarrier:
         bounds: InputBounds | None = None,
         n_samples: int = 8,
         rest_states: np.ndarray | None = None,
+        closed_form: bool = False,
     ) -> None:
         system = barrier.system
         if not isinstance(system, EulerLagrangeSystem):
@@ -89,7 +95,8 @@ class EnergyBarrier:
             [self.alpha],
             name=f"{barrier.name}_energy",
         )
-        self.feasibility = FeasibilityConstraint(self.energy, form)
+        source = _closed_form(self.energy, barrier, alpha_e) if closed_form else self.energy
+        self.feasibility = FeasibilityConstraint(source, form)
         self.name = barrier.name
         if bounds is not None and system.has_gravity:
             qs = samples[:, : system.n_dof] if rest_states is None else rest_states
@@ -132,6 +139,26 @@ class EnergyBarrier:
             f"EnergyBarrier({self.barrier.name!r}, alpha_e={self.alpha_e}, alpha={self.alpha}, "
             f"form={self.feasibility.form.value})"
         )
+
+
+class _ClosedFormRow:
+    """The b_D HOCBF with its row (a, c) replaced by the closed forms; all else delegated."""
+
+    def __init__(self, energy: HOCBF, a_expr: ca.SX, c_expr: ca.SX) -> None:
+        self._energy, self.a_expr, self.c_expr = energy, a_expr, c_expr
+
+    def __getattr__(self, name: str):
+        return getattr(self._energy, name)
+
+
+def _closed_form(energy: HOCBF, barrier: HOCBF, alpha_e: float) -> _ClosedFormRow:
+    """a = L_g b_D^T = -B^T q', c = -(alpha_e L_f b + q'^T (G + D) + delta alpha(b_D))."""
+    system: EulerLagrangeSystem = energy.system  # type: ignore[assignment]
+    qd = system.qd
+    Lf_bD = alpha_e * system.lie_f(barrier.b_expr) + ca.dot(qd, system.G_expr + system.D_expr)
+    a = -ca.mtimes(system.B_expr.T, qd)
+    c = -(Lf_bD + energy.delta[0] * energy.alphas[0](energy.b_expr))
+    return _ClosedFormRow(energy, a, c)
 
 
 def _check_structure(system: EulerLagrangeSystem, samples: np.ndarray) -> None:
