@@ -5,7 +5,7 @@ automatic differentiation; each control step solves a small QP whose answer is v
 See ``docs/conventions.md`` for how the paper's symbols map to names here.
 """
 
-from hocbf import models  # noqa: E402  (API: hocbf.models.PlanarArm3)
+from hocbf import models, robots  # noqa: E402  (API: hocbf.models.PlanarArm3, hocbf.robots)
 from hocbf.core.barrier import HOCBF
 from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear, Power
@@ -69,6 +69,7 @@ __all__ = [
     "Trajectory",
     "Type2Filter",
     "models",
+    "robots",
     "rollout",
     "rollout_batch",
     "simulate",
