@@ -154,8 +154,12 @@ def panda_part(n: int) -> None:
     for name, make in (
         ("HOCBFFilter", lambda: hocbf.HOCBFFilter(s, [row], robot.bounds, compile="jit")),
         (
-            "FeasibilityGuaranteedFilter (QP 55)",
+            "FeasibilityGuaranteedFilter (QP 55, AD)",
             lambda: hocbf.FeasibilityGuaranteedFilter(s, energy, robot.bounds, compile="jit"),
+        ),
+        (
+            "FeasibilityGuaranteedFilter (QP 55, closed form)",
+            lambda: hocbf.FeasibilityGuaranteedFilter(s, closed, robot.bounds, compile="jit"),
         ),
     ):
         t0 = time.perf_counter()
@@ -217,6 +221,8 @@ def chain_part(ns: list[int], compile_ns: list[int], n: int, plot: str | None) -
         ):
             ax.loglog(arr[:, 0], arr[:, j], "o-", label=label)
         ax.loglog(arr[:, 0], arr[-1, 3] * (arr[:, 0] / arr[-1, 0]) ** 2, "k:", label="~ n^2")
+        ax.set_xticks(arr[:, 0], [str(int(v)) for v in arr[:, 0]])
+        ax.minorticks_off()
         ax.set_xlabel("joints n")
         ax.set_ylabel("SX instructions")
         ax.set_title("Graph size of a revolute chain")
