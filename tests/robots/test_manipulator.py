@@ -167,3 +167,26 @@ def test_frame_position_is_symbolic_for_sx(planar):
     q = ca.SX.sym("q", 3)
     p = planar.frame_position("end_effector", q)
     assert isinstance(p, ca.SX) and p.shape == (3, 1)
+
+
+def test_kinetic_energy_is_conserved_under_gravity_compensation(panda):
+    # u = G(q) leaves M q'' + C q' = 0, so d/dt 1/2 q'^T M q' = 1/2 q'^T (M' - 2C) q' = 0
+    s, dt = panda.system, 1e-3
+    x = np.r_[0.2, -0.4, 0.3, -2.0, 0.1, 1.6, 0.5, 0.8, -0.6, 0.5, 0.7, -0.9, 1.0, 1.2]
+    T0 = s.kinetic_energy(x)
+
+    def f(y):
+        return s.dynamics(y, s.gravity_force(y[:7]))
+
+    for _ in range(300):  # RK4, 0.3 s
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert s.kinetic_energy(x) == pytest.approx(T0, rel=1e-8)
+
+
+def test_an_unknown_coriolis_form_is_named():
+    with pytest.raises(ValueError, match="coriolis must be one of"):
+        Manipulator.from_urdf(DATA / "planar_arm3.urdf", coriolis="guess")

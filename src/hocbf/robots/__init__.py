@@ -13,10 +13,11 @@ from hocbf.robots.barriers import (
     sphere_barriers,
     sphere_barriers_param,
 )
-from hocbf.robots.manipulator import Manipulator
+from hocbf.robots.manipulator import CoriolisForm, Manipulator
 
 __all__ = [
     "Capsule",
+    "CoriolisForm",
     "Manipulator",
     "Point",
     "halfspace_barriers",

@@ -11,6 +11,7 @@ M three times (docs/robots.md); ``coriolis="christoffel"`` builds that form inst
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 
 from hocbf.core.bounds import InputBounds
 from hocbf.core.euler_lagrange import EulerLagrangeSystem, christoffel_coriolis
+from hocbf.core.options import parse_option
 from hocbf.core.symbolic import as_vector
 from hocbf.errors import ModelParameterError, SolverNotInstalledError
 from hocbf.robots.urdf import (
@@ -33,6 +35,13 @@ from hocbf.robots.urdf import (
 )
 
 _SKEW_TOL = 1e-8
+
+
+class CoriolisForm(enum.Enum):
+    """How C(q, q') is built from the rigid-body terms (both give M' - 2C skew)."""
+
+    JACOBIAN = "jacobian"  # C = 1/2 d(C q')/dq' from the Newton-Euler vector (smaller)
+    CHRISTOFFEL = "christoffel"  # Christoffel symbols of M (for comparison)
 
 
 def _kindyn(urdf: str, joints: list[str], gravity: np.ndarray) -> Any:
@@ -65,7 +74,7 @@ class Manipulator:
         joints: list[JointInfo],
         frames: list[str],
         name: str,
-        coriolis: str = "jacobian",
+        coriolis: CoriolisForm | str = CoriolisForm.JACOBIAN,
     ) -> None:
         self._kd = kindyn
         self.joint_names = [j.name for j in joints]
@@ -81,12 +90,10 @@ class Manipulator:
         M = kindyn.mass_matrix(self._H, q)[6:, 6:]
         G = kindyn.gravity_term(self._H, q)[6:]
         c = kindyn.coriolis_term(self._H, q, np.zeros(6), qd)[6:]  # C q', by Newton-Euler
-        if coriolis == "jacobian":
+        if parse_option(CoriolisForm, coriolis, "coriolis") is CoriolisForm.JACOBIAN:
             C = 0.5 * ca.jacobian(c, qd)
-        elif coriolis == "christoffel":
-            C = christoffel_coriolis(M, q, qd)
         else:
-            raise ValueError(f"coriolis must be 'jacobian' or 'christoffel', got {coriolis!r}")
+            C = christoffel_coriolis(M, q, qd)
         self._terms = ca.Function(f"{name}_rbd", [q, qd], [M, C, G, c])
         self.system = EulerLagrangeSystem(
             lambda qq: self._terms(qq, ca.SX.zeros(n))[0],
@@ -111,7 +118,7 @@ class Manipulator:
         joints: Sequence[str] | None = None,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         frames: Sequence[str] | None = None,
-        coriolis: str = "jacobian",
+        coriolis: CoriolisForm | str = CoriolisForm.JACOBIAN,
     ) -> Manipulator:
         """Read a URDF (a path or the URDF text) into a :class:`Manipulator`.
 
@@ -123,7 +130,8 @@ class Manipulator:
             gravity: gravitational acceleration in the root frame, m/s^2.
             frames: link or frame names to be used with :meth:`frame_position`; None
                 allows every link. Unknown names raise here, not at first use.
-            coriolis: ``"jacobian"`` (C = 1/2 d(C q')/dq', default) or ``"christoffel"``.
+            coriolis: a :class:`CoriolisForm` (or its value): ``"jacobian"`` (default) or
+                ``"christoffel"``.
         """
         text, root = read_urdf(path)
         chosen = select_joints(joint_infos(root), None if joints is None else list(joints))
