@@ -96,7 +96,7 @@ class EnergyBarrier:
             name=f"{barrier.name}_energy",
         )
         source = _closed_form(self.energy, barrier, alpha_e) if closed_form else self.energy
-        self.feasibility = FeasibilityConstraint(source, form)
+        self.feasibility = FeasibilityConstraint(source, form)  # type: ignore[arg-type]
         self.name = barrier.name
         if bounds is not None and system.has_gravity:
             qs = samples[:, : system.n_dof] if rest_states is None else rest_states

@@ -44,8 +44,8 @@ def ldl_solve(M: ca.SX, rhs: ca.SX) -> ca.SX:
     zero in the factor, which keeps the graph smaller than a cofactor inverse.
     """
     n = M.shape[0]
-    L = [[None] * n for _ in range(n)]
-    d = [None] * n
+    L: list[list[Any]] = [[None] * n for _ in range(n)]
+    d: list[Any] = [None] * n
     for j in range(n):
         d[j] = M[j, j] - sum((L[j][k] ** 2 * d[k] for k in range(j)), ca.SX(0))
         for i in range(j + 1, n):
@@ -53,11 +53,11 @@ def ldl_solve(M: ca.SX, rhs: ca.SX) -> ca.SX:
             L[i][j] = s / d[j]
     cols = []
     for c in range(rhs.shape[1]):
-        y = [None] * n
+        y: list[Any] = [None] * n
         for i in range(n):  # L y = b
             y[i] = rhs[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
         z = [y[i] / d[i] for i in range(n)]
-        xs = [None] * n
+        xs: list[Any] = [None] * n
         for i in reversed(range(n)):  # L^T x = z
             xs[i] = z[i] - sum((L[k][i] * xs[k] for k in range(i + 1, n)), ca.SX(0))
         cols.append(ca.vertcat(*xs))

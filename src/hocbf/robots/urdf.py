@@ -50,9 +50,16 @@ def read_urdf(source: str | Path) -> tuple[str, ET.Element]:
 
 
 def _float(elem: ET.Element | None, key: str, default: float) -> float:
-    if elem is None or elem.get(key) is None:
-        return default
-    return float(elem.get(key))
+    value = None if elem is None else elem.get(key)
+    return default if value is None else float(value)
+
+
+def _link_of(joint: ET.Element, tag: str) -> str:
+    elem = joint.find(tag)
+    name = None if elem is None else elem.get("link")
+    if name is None:
+        raise ModelParameterError(f"joint '{joint.get('name')}' has no <{tag} link=...>")
+    return name
 
 
 def joint_infos(root: ET.Element) -> list[JointInfo]:
@@ -66,8 +73,8 @@ def joint_infos(root: ET.Element) -> list[JointInfo]:
             JointInfo(
                 name=j.get("name", ""),
                 type=jtype,
-                parent=j.find("parent").get("link"),
-                child=j.find("child").get("link"),
+                parent=_link_of(j, "parent"),
+                child=_link_of(j, "child"),
                 lower=-math.inf if free else _float(limit, "lower", 0.0),
                 upper=math.inf if free else _float(limit, "upper", 0.0),
                 velocity=_float(limit, "velocity", math.inf),
