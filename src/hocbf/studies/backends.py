@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from functools import partial
 from itertools import islice
 from typing import Any
 
-from hocbf.errors import BackendNotInstalledError
-from hocbf.studies.batch import Task, execute
+from hocbf.errors import BackendNotInstalledError, HocbfError
+from hocbf.studies.batch import Task, execute, execute_with_plugins
 
 BACKENDS = ("local", "ray")
 Row = dict[str, Any]
@@ -31,12 +33,16 @@ def default_workers() -> int:
 
 
 class LocalBackend:
-    """A pool of ``workers`` processes (default: every core); 1 runs in this process."""
+    """A pool of ``workers`` processes (default: every core); 1 runs in this process.
 
-    def __init__(self, workers: int | None = None) -> None:
+    ``plugins``: modules each worker imports first (they register user families).
+    """
+
+    def __init__(self, workers: int | None = None, plugins: tuple[str, ...] = ()) -> None:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = workers or default_workers()
+        self.plugins = tuple(plugins)
 
     def describe(self) -> str:
         return f"local, {self.workers} worker process{'es' if self.workers > 1 else ''}"
@@ -51,12 +57,13 @@ class LocalBackend:
         finished = False
         try:
             todo = iter(tasks)
-            pending: set[Future] = {pool.submit(execute, t) for t in _take(todo, self)}
+            submit = partial(pool.submit, execute_with_plugins, self.plugins)
+            pending: set[Future] = {submit(t) for t in _take(todo, self)}
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
                     yield from future.result()
-                pending |= {pool.submit(execute, t) for t in islice(todo, len(done))}
+                pending |= {submit(t) for t in islice(todo, len(done))}
             finished = True
         finally:
             pool.shutdown(wait=finished, cancel_futures=not finished)
@@ -67,12 +74,29 @@ class RayBackend:
 
     If Ray is already initialised in this process (e.g. by a test), that instance is
     used and left running; otherwise it is started here and shut down at the end.
-    Every node needs hocbf installed (``pip install 'hocbf[ray]'``).
+    Every node needs hocbf installed (``pip install 'hocbf[ray]'``) and the ``plugins``
+    modules importable (each task imports them first).
+
+    Nodes may join after the driver connects: with ``min_cpus`` the run waits up to
+    ``wait_s`` for the cluster to offer that many CPUs. In flight are 2 tasks per CPU
+    the cluster offers, re-read as tasks finish, so nodes that join or leave during the
+    run change it; a task whose node dies is retried by Ray (``max_retries``), and since
+    a rollout depends only on its inputs the retried row is the same.
     """
 
-    def __init__(self, address: str | None = None, workers: int | None = None) -> None:
+    def __init__(
+        self,
+        address: str | None = None,
+        workers: int | None = None,
+        plugins: tuple[str, ...] = (),
+        min_cpus: int | None = None,
+        wait_s: float = 60.0,
+        max_retries: int = 3,
+    ) -> None:
         self.address = address
         self.workers = workers
+        self.plugins = tuple(plugins)
+        self.min_cpus, self.wait_s, self.max_retries = min_cpus, wait_s, max_retries
 
     def describe(self) -> str:
         return f"ray ({self.address or 'local'})"
@@ -83,18 +107,39 @@ class RayBackend:
         if started:
             ray.init(address=self.address, include_dashboard=False, logging_level="WARNING")
         try:
-            remote = ray.remote(num_cpus=1)(execute)
-            self.workers = self.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+            remote = ray.remote(num_cpus=1, max_retries=self.max_retries)(execute_with_plugins)
+            self._wait_for_cpus(ray)
+            fixed = self.workers is not None
             todo = iter(tasks)
-            pending = [remote.remote(t) for t in _take(todo, self)]
+            self.workers = self.workers or _cluster_cpus(ray)
+            pending = [remote.remote(self.plugins, t) for t in _take(todo, self)]
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for ref in done:
                     yield from ray.get(ref)
-                pending += [remote.remote(t) for t in islice(todo, len(done))]
+                if not fixed:  # nodes may have joined or left
+                    self.workers = _cluster_cpus(ray)
+                room = max(2 * self.workers - len(pending), 0 if pending else 1)
+                pending += [remote.remote(self.plugins, t) for t in islice(todo, room)]
         finally:
             if started:
                 ray.shutdown()
+
+    def _wait_for_cpus(self, ray) -> None:
+        if self.min_cpus is None:
+            return
+        deadline = time.monotonic() + self.wait_s
+        while _cluster_cpus(ray) < self.min_cpus:
+            if time.monotonic() > deadline:
+                raise HocbfError(
+                    f"the Ray cluster offers {_cluster_cpus(ray)} CPUs after {self.wait_s:g} s, "
+                    f"fewer than the {self.min_cpus} asked for; are its nodes up?"
+                )
+            time.sleep(0.2)
+
+
+def _cluster_cpus(ray) -> int:
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
 
 
 def _take(todo: Iterator[Task], backend: Any) -> list[Task]:
@@ -111,12 +156,18 @@ def _import_ray():
     return ray
 
 
-def make_backend(name: str, workers: int | None = None, address: str | None = None):
+def make_backend(
+    name: str,
+    workers: int | None = None,
+    address: str | None = None,
+    plugins: tuple[str, ...] = (),
+    min_cpus: int | None = None,
+):
     """The backend called ``name`` ("local" or "ray")."""
     if name == "local":
-        if address is not None:
-            raise ValueError("--address is for the Ray backend; add --backend ray")
-        return LocalBackend(workers)
+        if address is not None or min_cpus is not None:
+            raise ValueError("--address and --min-cpus are for the Ray backend; add --backend ray")
+        return LocalBackend(workers, plugins)
     if name == "ray":
-        return RayBackend(address, workers)
+        return RayBackend(address, workers, plugins, min_cpus)
     raise ValueError(f"unknown backend {name!r}; valid backends: {list(BACKENDS)}")

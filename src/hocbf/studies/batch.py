@@ -17,8 +17,16 @@ from typing import Any
 
 from hocbf.errors import HocbfError, NotCompilableError
 from hocbf.sim.rollout import rollout_batch
-from hocbf.studies.engine import BATCH_THREADS, RAN_BATCH, ROLLOUT_COMPILE, Engine, loop_arguments
-from hocbf.studies.families import Family, get_family
+from hocbf.studies.engine import (
+    BATCH_THREADS,
+    RAN_BATCH,
+    ROLLOUT_COMPILE,
+    Engine,
+    build,
+    loop_arguments,
+)
+from hocbf.studies.family import Family
+from hocbf.studies.registry import get_family, load_plugins
 from hocbf.studies.rollout import (
     RolloutTask,
     execute_rollout,
@@ -26,7 +34,6 @@ from hocbf.studies.rollout import (
     row_head,
     set_error,
     set_measured,
-    start_margins,
 )
 
 Row = dict[str, Any]
@@ -64,6 +71,13 @@ def execute(task: Task) -> list[Row]:
     return [execute_rollout(task)]
 
 
+def execute_with_plugins(plugins: tuple[str, ...], task: Task) -> list[Row]:
+    """:func:`execute` in a worker that first imports the plugin modules registering the
+    task's family (once per process; a no-op for built-in and entry-point families)."""
+    load_plugins(plugins)
+    return execute(task)
+
+
 def execute_batch(task: BatchTask) -> list[Row]:
     """Run the members in one ``rollout_batch`` call; rows in the members' order.
 
@@ -79,7 +93,7 @@ def execute_batch(task: BatchTask) -> list[Row]:
     built = []
     for i, member in enumerate(task.members):
         try:
-            built.append((i, member, family.build(member.inputs)))
+            built.append((i, member, build(family, member.inputs)))
         except (HocbfError, ValueError) as err:
             together[i] = row_head(member)
             set_error(together[i], err)
@@ -114,7 +128,14 @@ class _Loop:
 
     scenario: Any  # one member's scenario: it measures every member's trajectory
     arguments: dict[str, Any]  # system, controller, safety_filter, dt, duration
-    proposed: Any  # the "proposed" filter, which gives every member's start margins
+    filters: dict[str, Any]  # filters built for the start margins, shared by the members
+
+    def safety_filter(self, method: str) -> Any:
+        """The scenario's filter of ``method``, built once per group and process (the
+        start margins of every member use it: it depends on every input but x0)."""
+        if method not in self.filters:
+            self.filters[method] = self.scenario.safety_filter(method)
+        return self.filters[method]
 
 
 # Batches of one group that run in the same worker process share one _Loop: rollout_batch
@@ -128,12 +149,12 @@ LOOP_CACHE_SIZE = 4
 def _loop(family: Family, task: BatchTask, scenario: Any) -> _Loop:
     """The batch group's shared objects, built once per process (from ``scenario``, a
     member's) and reused by later batches of the group."""
-    key = (family.name, batch_key(family, task.members[0]))
+    key = (task.family, batch_key(family, task.members[0]))
     if key in _LOOPS:
         _LOOPS.move_to_end(key)
     else:
         arguments = loop_arguments(family, scenario, task.method)
-        _LOOPS[key] = _Loop(scenario, arguments, scenario.safety_filter("proposed"))
+        _LOOPS[key] = _Loop(scenario, arguments, {})
         if len(_LOOPS) > LOOP_CACHE_SIZE:
             _LOOPS.popitem(last=False)
     return _LOOPS[key]
@@ -162,7 +183,7 @@ def _run_together(family: Family, task: BatchTask, built: Sequence[tuple]) -> di
         rows[i] = row_head(member)
         try:
             result = family.measure(loop.scenario, task.method, traj)
-            start = start_margins(scenario, loop.proposed)
+            start = family.start_margins(scenario, loop.safety_filter)
         except (HocbfError, ValueError) as err:
             set_error(rows[i], err)
         else:

@@ -3,7 +3,8 @@
 The compiled loop is :func:`hocbf.rollout` for one rollout and :func:`hocbf.rollout_batch`
 for a group of rollouts that differ only in their initial state. Both return the
 Trajectory ``simulate`` would (states to round-off, the same statuses), so the family's
-``measure`` turns any of them into the same metrics. A method whose filter or controller
+``measure`` turns any of them into the same metrics. Everything here reads a family's
+setup through the protocol (:mod:`hocbf.studies.family`) only. A method whose filter or controller
 has no symbolic form raises :class:`hocbf.NotCompilableError` there.
 """
 
@@ -15,10 +16,11 @@ from typing import Any
 from hocbf.core.compiled import CompileMode
 from hocbf.core.options import parse_option
 from hocbf.errors import NotCompilableError
-from hocbf.scenarios.run_result import RunResult
 from hocbf.sim.compiled_step import compile_step
 from hocbf.sim.rollout import rollout
-from hocbf.studies.families import Family, Inputs
+from hocbf.sim.simulate import simulate
+from hocbf.studies.family import Family, Inputs, check_setup
+from hocbf.studies.result import StudyResult
 
 
 class Engine(enum.Enum):
@@ -43,10 +45,15 @@ ROLLOUT_COMPILE = CompileMode.VM
 BATCH_THREADS = 1
 
 
+def build(family: Family, inputs: Inputs) -> Any:
+    """``family.build(inputs)``, checked to offer what a rollout reads."""
+    return check_setup(family.name, family.build(inputs))
+
+
 def loop_arguments(family: Family, scenario: Any, method: str) -> dict[str, Any]:
     """The arguments ``simulate``, ``rollout`` and ``rollout_batch`` share, but x0."""
     return {
-        "system": family.system(scenario),
+        "system": scenario.system,
         "controller": scenario.controller(),
         "safety_filter": scenario.safety_filter(method),
         "dt": scenario.dt,
@@ -54,7 +61,7 @@ def loop_arguments(family: Family, scenario: Any, method: str) -> dict[str, Any]
     }
 
 
-def run_one(family: Family, scenario: Any, method: str, engine: Engine) -> tuple[RunResult, str]:
+def run_one(family: Family, scenario: Any, method: str, engine: Engine) -> tuple[StudyResult, str]:
     """Run and measure one rollout with ``engine``; returns the result and what ran it.
 
     Raises:
@@ -69,7 +76,8 @@ def run_one(family: Family, scenario: Any, method: str, engine: Engine) -> tuple
                 raise
         else:
             return family.measure(scenario, method, traj), RAN_ROLLOUT
-    return family.run(scenario, method), RAN_SIMULATE
+    traj = simulate(**loop_arguments(family, scenario, method), x0=scenario.x0)
+    return family.measure(scenario, method, traj), RAN_SIMULATE
 
 
 def why_not_compiled(family: Family, method: str, inputs: Inputs) -> NotCompilableError | None:
@@ -78,7 +86,7 @@ def why_not_compiled(family: Family, method: str, inputs: Inputs) -> NotCompilab
     Builds the compiled step in the VM (a few ms). A scenario that cannot be built raises
     as ``family.build`` does (HocbfError or ValueError): then nothing is decided.
     """
-    args = loop_arguments(family, family.build(inputs), method)
+    args = loop_arguments(family, build(family, inputs), method)
     try:
         compile_step(
             args["system"], args["controller"], args["safety_filter"], args["dt"], CompileMode.VM

@@ -1,57 +1,30 @@
-"""System families a study can sample: named parameters -> a scenario -> a measured run.
+"""The built-in study families, ``arm`` and ``point_mass``: users of the family protocol.
 
-A family lists its parameters (with the defaults every spec starts from), its methods
-(read from the scenario module, so methods added there reach studies unchanged) and how
-to build and run a scenario from one set of sampled inputs.
+Each is a :class:`hocbf.studies.Family` like any user's: parameters (with the defaults
+every spec starts from), methods (read from the scenario module, so methods added there
+reach studies unchanged), ``build`` (inputs -> the scenario, which offers what a
+:class:`~hocbf.studies.Setup` does) and ``measure`` (the scenario module's measurement:
+b between samples on the cubic Hermite of the joint path, psi_1, tracking error).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from hocbf.core.system import ControlAffineSystem
+import numpy as np
+
+from hocbf.core.energy_barrier import EnergyBarrier
+from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
+from hocbf.filters.type2_filter import Type2Filter
 from hocbf.scenarios import arm, point_mass
 from hocbf.scenarios.registry import OBSTACLE_1, OBSTACLE_2, get_scenario
 from hocbf.scenarios.run_result import Obstacle, RunResult
 from hocbf.scenarios.runner import measure as measure_arm
-from hocbf.scenarios.runner import run as run_arm
 from hocbf.sim.trajectory import Trajectory
-from hocbf.studies.parameters import NON_NEGATIVE, POSITIVE, Domain, Number, Parameter
-
-Inputs = Mapping[str, Number]
-
-
-@dataclass(frozen=True)
-class Family:
-    """A scenario family: its parameters, its methods and how one rollout is run.
-
-    ``build`` maps inputs (every parameter named) to a scenario, which must offer
-    ``safety_filter(method)``, ``controller()``, ``x0``, ``dt`` and ``duration``;
-    ``run(scenario, method)`` simulates and measures; ``measure(scenario, method, traj)``
-    measures a Trajectory from any engine; ``system(scenario)`` is the plant.
-    ``x0_parameters`` enter nothing but the initial state (and the check that it is
-    admissible): rollouts that differ only in them can run as one batch.
-    """
-
-    name: str
-    description: str
-    parameters: tuple[Parameter, ...]
-    methods: tuple[str, ...]
-    build: Callable[[Inputs], Any]
-    run: Callable[[Any, str], RunResult]
-    measure: Callable[[Any, str, Trajectory], RunResult]
-    system: Callable[[Any], ControlAffineSystem]
-    x0_parameters: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        unknown = set(self.x0_parameters) - {p.name for p in self.parameters}
-        if unknown:
-            raise ValueError(
-                f"family {self.name!r}: x0_parameters {sorted(unknown)} are not its parameters"
-            )
-
+from hocbf.studies.family import Family, Inputs
+from hocbf.studies.parameters import NON_NEGATIVE, POSITIVE, Domain, Parameter
+from hocbf.studies.result import StudyResult
 
 # Every rollout builds filters for new parameters: a C compile each (0.1-0.6 s, and a
 # cache entry) costs more than running a short horizon in CasADi's VM.
@@ -106,10 +79,21 @@ ARM_PARAMETERS = (
 )
 
 
-def build_arm(inputs: Inputs) -> arm.ArmScenario:
+@dataclass(frozen=True)
+class ArmStudyScenario(arm.ArmScenario):
+    """The arm scenario as a study Setup: it adds ``system`` (no new fields: a study
+    scenario is the scenario). Its ``barriers`` are the obstacles' parameters, read only
+    by this family's own ``measure``."""
+
+    @property
+    def system(self):
+        return self.arm.system
+
+
+def build_arm(inputs: Inputs) -> ArmStudyScenario:
     """The arm scenario of ``inputs``; all defaults give the paper's case 2."""
     n = int(inputs["n_obstacles"])
-    return arm.ArmScenario(
+    return ArmStudyScenario(
         name="arm_study",
         description="arm among 1-2 sampled obstacles",
         barriers=tuple(_barrier(inputs, i) for i in range(1, n + 1)),
@@ -122,17 +106,41 @@ def build_arm(inputs: Inputs) -> arm.ArmScenario:
     )
 
 
-ARM = Family(
-    "arm",
-    "the paper's 3-DOF planar arm (Section 5) with 1 or 2 disc obstacles",
-    ARM_PARAMETERS,
-    arm.METHODS,
-    build_arm,
-    run_arm,
-    measure_arm,
-    lambda scenario: scenario.arm.system,
-    x0_parameters=("qd0_1", "qd0_2", "qd0_3"),
-)
+def as_study_result(result: RunResult) -> StudyResult:
+    """A scenario module's RunResult as the generic result: b at the samples, its minimum
+    between samples too, psi_1 and the tracking error as extras."""
+    m = result.metrics
+    return StudyResult(
+        result.trajectory,
+        result.b,
+        min_b=np.asarray(m["min_b"]),
+        extras={"min_psi1": m["min_psi1"], "rms_tracking_error": m["rms_tracking_error"]},
+    )
+
+
+class _PaperFamily(Family):
+    """What the two built-ins share: the scenario module measures, and the start margins
+    of the proposed method (QP 20 filters) describe x0."""
+
+    def start_margins(self, setup: Any, safety_filter=None) -> dict[str, float]:
+        return start_margins(setup, safety_filter("proposed") if safety_filter else None)
+
+
+class ArmFamily(_PaperFamily):
+    name = "arm"
+    description = "the paper's 3-DOF planar arm (Section 5) with 1 or 2 disc obstacles"
+    parameters = ARM_PARAMETERS
+    methods = arm.METHODS
+    x0_parameters = ("qd0_1", "qd0_2", "qd0_3")
+
+    def build(self, inputs: Inputs) -> ArmStudyScenario:
+        return build_arm(inputs)
+
+    def measure(self, setup: Any, method: str, traj: Trajectory) -> StudyResult:
+        return as_study_result(measure_arm(setup, method, traj))
+
+
+ARM = ArmFamily()
 
 MAX_POINT_MASS_OBSTACLES = 4
 _PM = point_mass.EXAMPLE
@@ -186,7 +194,13 @@ POINT_MASS_PARAMETERS = (
 )
 
 
-def build_point_mass(inputs: Inputs) -> point_mass.PointMassScenario:
+@dataclass(frozen=True)
+class PointMassStudyScenario(point_mass.PointMassScenario):
+    """The point-mass scenario as a study Setup (as for the arm, its ``barriers`` are
+    parameters, read only by this family's own ``measure``)."""
+
+
+def build_point_mass(inputs: Inputs) -> PointMassStudyScenario:
     """The point-mass scenario of ``inputs``: the first n_obstacles discs, shared gains."""
     gains = {k: float(inputs[k]) for k in ("k1", "k2", "alpha_e", "k_F0")}
     barriers = tuple(
@@ -199,7 +213,7 @@ def build_point_mass(inputs: Inputs) -> point_mass.PointMassScenario:
         )
         for i in range(1, int(inputs["n_obstacles"]) + 1)
     )
-    return point_mass.PointMassScenario(
+    return PointMassStudyScenario(
         name="point_mass_study",
         description="point mass among sampled discs",
         barriers=barriers,
@@ -216,30 +230,57 @@ def build_point_mass(inputs: Inputs) -> point_mass.PointMassScenario:
     )
 
 
-POINT_MASS = Family(
-    "point_mass",
-    "a planar point mass (double integrator) among up to 4 discs, tight input bounds",
-    POINT_MASS_PARAMETERS,
-    point_mass.METHODS,
-    build_point_mass,
-    point_mass.run_point_mass,
-    point_mass.measure_point_mass,
-    lambda scenario: scenario.system,
+class PointMassFamily(_PaperFamily):
+    name = "point_mass"
+    description = "a planar point mass (double integrator) among up to 4 discs, tight input bounds"
+    parameters = POINT_MASS_PARAMETERS
+    methods = point_mass.METHODS
     # p0 also enters the check that the start lies outside every disc (a build error)
-    x0_parameters=("p0_x", "p0_y", "v0_x", "v0_y"),
-)
+    x0_parameters = ("p0_x", "p0_y", "v0_x", "v0_y")
 
+    def build(self, inputs: Inputs) -> PointMassStudyScenario:
+        return build_point_mass(inputs)
+
+    def measure(self, setup: Any, method: str, traj: Trajectory) -> StudyResult:
+        return as_study_result(point_mass.measure_point_mass(setup, method, traj))
+
+
+POINT_MASS = PointMassFamily()
 FAMILIES: dict[str, Family] = {f.name: f for f in (ARM, POINT_MASS)}
 
 
 def get_family(name: str) -> Family:
-    """The family called ``name``; a clear error lists the valid names."""
-    try:
-        return FAMILIES[name]
-    except KeyError:
-        raise ValueError(f"unknown family {name!r}; valid families: {sorted(FAMILIES)}") from None
+    """The family called ``name`` (built-in, registered or installed); see
+    :func:`hocbf.studies.registry.get_family`."""
+    from hocbf.studies.registry import get_family as lookup
+
+    return lookup(name)
 
 
 def defaults(family: Family) -> dict[str, Any]:
     """Every parameter at its default value."""
     return {p.name: p.default for p in family.parameters}
+
+
+def start_margins(scenario: Any, proposed: Any = None) -> dict[str, float]:
+    """Where the start x0 lies for the proposed method, minimised over the obstacles.
+
+    ``psi_x0``: min of b_i and psi_1^i (>= 0: x0 in the HOCBF safe set); ``b_F_x0``: the
+    feasibility barrier (> 0: Theorem 1 applies at t = 0); ``b_D_x0``: the energy barrier,
+    for methods built on it (>= 0: x0 in its safe set). ``proposed``: the scenario's
+    "proposed" filter when already built (it depends on all inputs but x0).
+    """
+    flt = proposed if proposed is not None else scenario.safety_filter("proposed")
+    parts = flt.filters if isinstance(flt, Type2Filter) else (flt,)
+    filters = [f for f in parts if isinstance(f, FeasibilityGuaranteedFilter)]
+    if len(filters) != len(parts):
+        raise TypeError(f"the proposed method must be built of QP (20) filters, got {flt!r}")
+    x0 = scenario.x0
+    out = {
+        "psi_x0": min(float(np.min(f.row.psi(x0))) for f in filters),
+        "b_F_x0": min(f.b_F(0.0, x0) for f in filters),
+    }
+    energy = [f.barrier.value(x0) for f in filters if isinstance(f.barrier, EnergyBarrier)]
+    if energy:
+        out["b_D_x0"] = min(energy)
+    return out

@@ -20,7 +20,8 @@ from dataclasses import replace
 from hocbf.errors import HocbfError, StudySpecError
 from hocbf.studies.batch import BatchTask, Task, batch_key
 from hocbf.studies.engine import Engine, why_not_compiled
-from hocbf.studies.families import Family, get_family
+from hocbf.studies.family import Family
+from hocbf.studies.registry import get_family
 from hocbf.studies.rollout import RolloutTask
 from hocbf.studies.spec import StudySpec
 

@@ -14,15 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from hocbf.core.energy_barrier import EnergyBarrier
 from hocbf.errors import HocbfError, NotCompilableError
-from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
-from hocbf.filters.type2_filter import Type2Filter
 from hocbf.qp import QPStatus
-from hocbf.scenarios.run_result import RunResult, infeasible_steps
-from hocbf.studies.engine import Engine, run_one
-from hocbf.studies.families import get_family
+from hocbf.scenarios.run_result import infeasible_steps
+from hocbf.studies.engine import Engine, build, run_one
 from hocbf.studies.parameters import Number
+from hocbf.studies.registry import get_family
+from hocbf.studies.result import StudyResult
 
 
 @dataclass(frozen=True)
@@ -51,9 +49,9 @@ def execute_rollout(task: RolloutTask) -> dict[str, Any]:
     row = row_head(task)
     family = get_family(task.family)
     try:
-        scenario = family.build(task.inputs)
+        scenario = build(family, task.inputs)
         result, ran = run_one(family, scenario, task.method, task.engine)
-        start = start_margins(scenario)
+        start = family.start_margins(scenario, scenario.safety_filter)
     except NotCompilableError:
         raise
     except (HocbfError, ValueError) as err:
@@ -78,11 +76,15 @@ def set_error(row: dict[str, Any], err: Exception) -> None:
     row["error"] = f"{type(err).__name__}: {err}"
 
 
-def set_measured(row: dict[str, Any], result: RunResult, start: dict[str, float], ran: str) -> None:
+def set_measured(
+    row: dict[str, Any], result: StudyResult, start: dict[str, float] | None, ran: str
+) -> None:
     """Fill the measured columns; ``ran`` names the loop that ran it (metrics.engine) and a
-    compiled loop also says how many steps it handed to Python (metrics.python_steps)."""
+    compiled loop also says how many steps it handed to Python (metrics.python_steps).
+    ``start``: the family's start margins (None: the family gives none)."""
     row.update(measure(result), status="ok", error=None)
-    row["metrics"]["start"] = start
+    if start is not None:
+        row["metrics"]["start"] = start
     row["metrics"]["engine"] = ran
     compiled = result.trajectory.metadata.get("rollout")
     if compiled is not None:
@@ -107,43 +109,19 @@ _MEASURED = (
 )
 
 
-def start_margins(scenario: Any, proposed: Any = None) -> dict[str, float]:
-    """Where the start x0 lies for the proposed method, minimised over the obstacles.
-
-    ``psi_x0``: min of b_i and psi_1^i (>= 0: x0 in the HOCBF safe set); ``b_F_x0``: the
-    feasibility barrier (> 0: Theorem 1 applies at t = 0); ``b_D_x0``: the energy barrier,
-    for methods built on it (>= 0: x0 in its safe set). ``proposed``: the scenario's
-    "proposed" filter when already built (it depends on all inputs but x0).
-    """
-    flt = proposed if proposed is not None else scenario.safety_filter("proposed")
-    parts = flt.filters if isinstance(flt, Type2Filter) else (flt,)
-    filters = [f for f in parts if isinstance(f, FeasibilityGuaranteedFilter)]
-    if len(filters) != len(parts):
-        raise TypeError(f"the proposed method must be built of QP (20) filters, got {flt!r}")
-    x0 = scenario.x0
-    out = {
-        "psi_x0": min(float(np.min(f.row.psi(x0))) for f in filters),
-        "b_F_x0": min(f.b_F(0.0, x0) for f in filters),
-    }
-    energy = [f.barrier.value(x0) for f in filters if isinstance(f.barrier, EnergyBarrier)]
-    if energy:
-        out["b_D_x0"] = min(energy)
-    return out
-
-
 def starts_where_theorem1_applies(start: dict[str, float]) -> bool:
     """x0 inside every safe set of the proposed method and b_F(x0) > 0 (Theorem 1)."""
     return start["psi_x0"] >= 0 and start["b_F_x0"] > 0 and start.get("b_D_x0", 0.0) >= 0
 
 
-def measure(result: RunResult) -> dict[str, Any]:
+def measure(result: StudyResult) -> dict[str, Any]:
     """The row's measured columns and its ``metrics`` JSON (timing kept out of it).
 
     ``step_us`` is the run's ``metadata["wall_s"]`` per step: for a ``rollout_batch``
     member, the batch's wall time per step divided by the batch size.
     """
     traj = result.trajectory
-    metrics = dict(result.metrics)
+    metrics = result.metrics()
     sim_wall = metrics.pop("wall_s")
     solve_us = metrics.pop("step_us_median")
     intervention = np.linalg.norm(traj.u - traj.u_nom, axis=1)

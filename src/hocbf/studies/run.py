@@ -17,8 +17,10 @@ from pathlib import Path
 from typing import TextIO
 
 from hocbf.studies.backends import make_backend
+from hocbf.studies.limits import check_disk
 from hocbf.studies.plan import DEFAULT_BATCH_SIZE, plan_tasks
 from hocbf.studies.progress import ProgressBar, format_duration
+from hocbf.studies.registry import load_plugins, worker_modules
 from hocbf.studies.rollout import RolloutTask
 from hocbf.studies.spec import StudySpec
 from hocbf.studies.store import StudyStore
@@ -58,6 +60,8 @@ def run_study(
     address: str | None = None,
     stream: TextIO | None = None,
     batch_size: int = DEFAULT_BATCH_SIZE,
+    plugins: tuple[str, ...] = (),
+    min_cpus: int | None = None,
 ) -> StudyRun:
     """Run (or resume) ``spec`` into the SQLite database ``db``; progress goes to ``stream``
     (default: stderr).
@@ -68,35 +72,47 @@ def run_study(
             every core) or Ray tasks in flight / 2 (default: the cluster's CPUs).
         address: Ray cluster address (default: start a local Ray).
         batch_size: most rollouts in one ``rollout_batch`` task (engine "rollout"/"auto").
+        plugins: modules that register user families (``--plugin``); imported here and
+            in every worker, together with the module that registered the spec's family.
+        min_cpus: Ray only: wait (up to 60 s) until the cluster offers this many CPUs.
 
     Raises:
-        StudyDatabaseError: ``db`` belongs to another spec or is not a study database.
+        StudyDatabaseError: ``db`` belongs to another spec, is not a study database, is
+            damaged, cannot be written while rows remain, or its disk is too small.
         StudySpecError: engine "rollout" with a method that has no compiled form.
     """
     started = time.perf_counter()
     stream = stream if stream is not None else sys.stderr
-    executor = make_backend(backend, workers, address)
+    load_plugins(plugins)
+    modules = tuple(dict.fromkeys((*plugins, *worker_modules(spec.family))))
+    executor = make_backend(backend, workers, address, modules, min_cpus)
     with StudyStore.for_spec(db, spec) as store:
         finished = store.finished()
         total = spec.n_rollouts * len(spec.methods)
         todo = total - len(finished)
+        if todo:
+            store.check_writable()
+            check_disk(Path(db), todo)
         stream.write(
             f"study {spec.name or spec.family}: {spec.n_rollouts} rollouts x "
             f"{len(spec.methods)} methods = {total}; {len(finished)} already in {db}, "
             f"{todo} to run ({executor.describe()}; engine {spec.engine.value})\n"
         )
         bar = ProgressBar(todo, stream)
-        written = errors = 0
+        written = errors = by_other = 0
         try:
             spread = getattr(executor, "workers", None) or 1  # Ray: known once it runs
             tasks = plan_tasks(spec, pending_tasks(spec, finished), batch_size, spread)
             for row in executor.run(tasks):
-                store.insert(row)
-                written += 1
-                errors += row["status"] == "error"
+                if store.insert(row):
+                    written += 1
+                    errors += row["status"] == "error"
+                else:  # the same row, written first by another run of this spec
+                    by_other += 1
                 bar.update(errors=int(row["status"] == "error"))
         finally:
             bar.close()
         wall = time.perf_counter() - started
-        stream.write(f"wrote {written} rows ({errors} errors) in {format_duration(wall)}\n")
-    return StudyRun(total, len(finished), written, errors, wall)
+        other = f"; {by_other} were written first by another run" if by_other else ""
+        stream.write(f"wrote {written} rows ({errors} errors{other}) in {format_duration(wall)}\n")
+    return StudyRun(total, len(finished) + by_other, written, errors, wall)

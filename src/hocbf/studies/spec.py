@@ -26,7 +26,8 @@ import numpy as np
 
 from hocbf.errors import StudySpecError
 from hocbf.studies.engine import Engine
-from hocbf.studies.families import FAMILIES, Family
+from hocbf.studies.family import Family
+from hocbf.studies.limits import MAX_SPEC_BYTES, check_spec_sizes
 from hocbf.studies.parameters import (
     Choice,
     Distribution,
@@ -132,16 +133,31 @@ def sample_inputs(parameters: Mapping[str, Distribution], seed: int) -> dict[str
 
 
 def load_spec(path: str | Path) -> StudySpec:
-    """Read and check the TOML spec at ``path``."""
+    """Read and check the TOML spec at ``path`` (UTF-8, at most 1 MiB)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as f:
+            raw = f.read(MAX_SPEC_BYTES + 1)
     except OSError as err:
         raise StudySpecError(f"{path}: cannot read the spec: {err.strerror}") from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise StudySpecError(f"{path}: larger than {MAX_SPEC_BYTES} bytes; not a study spec")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise StudySpecError(
+            f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}); "
+            "TOML files are UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise StudySpecError(f"{path}: not valid TOML: {err}") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise StudySpecError(
+            f"{path}: not a study spec: arrays or inline tables nested too deeply to parse "
+            "(a spec nests at most 2 levels)"
+        ) from None
     return parse_spec(data, str(path))
 
 
@@ -154,11 +170,7 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> StudySpec:
         if key not in data:
             raise StudySpecError(f"{source}: missing required key '{key}'")
     family_name = _string(data["family"], "family", source)
-    if family_name not in FAMILIES:
-        raise StudySpecError(
-            f"{source}: family: unknown family {family_name!r}; valid: {sorted(FAMILIES)}"
-        )
-    family = FAMILIES[family_name]
+    family = _family(family_name, source)
     seed = _integer(data["seed"], "seed", source, minimum=0)
     n_rollouts = _integer(data["n_rollouts"], "n_rollouts", source, minimum=1)
     methods = _methods(data["methods"], family, source)
@@ -172,6 +184,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> StudySpec:
         p.name: _distribution(given[p.name], p, source) if p.name in given else _default(p)
         for p in family.parameters
     }
+    supports = {name: _support(dist) for name, dist in parameters.items()}
+    check_spec_sizes(source, family.horizon_parameters(), supports, n_rollouts * len(methods))
     return StudySpec(
         family=family_name,
         seed=seed,
@@ -182,6 +196,31 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> StudySpec:
         description=_string(data.get("description", ""), "description", source, allow_empty=True),
         engine=_engine(data.get("engine", Engine.SIMULATE.value), source),
     )
+
+
+def _family(name: str, source: str) -> Family:
+    from hocbf.studies.registry import (
+        HOW_TO_REGISTER,
+        UnknownFamilyError,
+        family_names,
+        get_family,
+    )
+
+    try:
+        return get_family(name)
+    except UnknownFamilyError:
+        raise StudySpecError(
+            f"{source}: family: unknown family {name!r}; valid: {family_names()}; {HOW_TO_REGISTER}"
+        ) from None
+
+
+def _support(dist: Distribution) -> tuple[float, float]:
+    """The smallest and largest value ``dist`` can draw."""
+    if isinstance(dist, Fixed):
+        return dist.value, dist.value
+    if isinstance(dist, Choice):
+        return min(dist.options), max(dist.options)
+    return dist.support()
 
 
 def _engine(value: Any, source: str) -> Engine:

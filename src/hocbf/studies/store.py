@@ -5,16 +5,24 @@ per (rollout_index, method), UNIQUE, each inserted and committed in its own tran
 as its rollout finishes. The journal is SQLite's write-ahead log: a process killed at any
 moment leaves every committed row intact and no partial one. A database is only ever
 appended to: opening one made from another spec, or a file that is not a study database,
-is an error that leaves the file untouched.
+is an error that leaves the file untouched. SQLite errors (damaged pages, a read-only
+file, a lock held too long) become one-line :class:`StudyDatabaseError` s that name the
+file and what to do; no row written before is lost.
+
+Two runs started at once on a fresh file both create it safely: the tables are created in
+one ``BEGIN IMMEDIATE`` transaction by whichever run takes the write lock first, and the
+other finds them. A row that another run wrote first is skipped when it equals this run's
+(rollouts are deterministic), and refused otherwise.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import math
 import sqlite3
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -67,8 +75,9 @@ class StudyStore:
         try:
             tables = _tables(conn, path)
             if not tables:
-                _initialise(conn, spec)
-            stored = _read_meta(conn, path, tables or {"meta", "rollouts"})
+                with _translated(path, "create the study tables in"):
+                    tables = _initialise(conn, spec, path)
+            stored = _read_meta(conn, path, tables)
             if stored["spec_hash"] != spec.digest():
                 raise StudyDatabaseError(
                     f"{path} was made from a different spec; nothing was changed. "
@@ -96,13 +105,30 @@ class StudyStore:
 
     def finished(self) -> set[tuple[int, str]]:
         """The (rollout_index, method) pairs already written."""
-        return {(i, m) for i, m in self._conn.execute("SELECT rollout_index, method FROM rollouts")}
+        with _translated(self.path, "read the rows of"):
+            cursor = self._conn.execute("SELECT rollout_index, method FROM rollouts")
+            return {(i, m) for i, m in cursor}
 
     def count(self) -> int:
-        return int(self._conn.execute("SELECT COUNT(*) FROM rollouts").fetchone()[0])
+        with _translated(self.path, "count the rows of"):
+            return int(self._conn.execute("SELECT COUNT(*) FROM rollouts").fetchone()[0])
 
-    def insert(self, row: dict[str, Any]) -> None:
-        """Write one finished rollout in its own transaction (never replaces a row)."""
+    def check_writable(self) -> None:
+        """StudyDatabaseError now, before any rollout runs, if rows cannot be written."""
+        with _translated(self.path, "write rows to"):
+            self._conn.execute("BEGIN IMMEDIATE")
+            try:  # a real write, rolled back: read-only files only fail on writing
+                self._conn.execute("UPDATE meta SET value = value WHERE key = 'schema_version'")
+            finally:
+                self._conn.rollback()
+
+    def insert(self, row: dict[str, Any]) -> bool:
+        """Write one finished rollout in its own transaction (never replaces a row).
+
+        Returns False when the pair was already there with the same row (another run of
+        the same spec wrote it first; timing columns aside); a different row there is an
+        error.
+        """
         values = dict(row)
         if values.get("finished_utc") is None:
             values["finished_utc"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
@@ -113,28 +139,42 @@ class StudyStore:
             values[key] = json.dumps(_finite(values[key]), sort_keys=True, allow_nan=False)
         placeholders = ", ".join("?" for _ in COLUMN_NAMES)
         try:
-            with self._conn:
+            with _translated(self.path, "write a row to"), self._conn:
                 self._conn.execute(
                     f"INSERT INTO rollouts ({', '.join(COLUMN_NAMES)}) VALUES ({placeholders})",
                     [values[c] for c in COLUMN_NAMES],
                 )
         except sqlite3.IntegrityError:
+            if self._same_as_stored(values):
+                return False
             raise StudyDatabaseError(
                 f"rollout {values['rollout_index']} / {values['method']} is already in "
-                f"{self.path}; is another `hocbf study` writing to it?"
+                f"{self.path} with other values; is another `hocbf study` writing to it?"
             ) from None
+        return True
+
+    def _same_as_stored(self, values: dict[str, Any]) -> bool:
+        compared = [c for c in COLUMN_NAMES if c not in TIMING_COLUMNS]
+        with _translated(self.path, "read a row of"):
+            stored = self._conn.execute(
+                f"SELECT {', '.join(compared)} FROM rollouts WHERE rollout_index = ? "
+                "AND method = ?",
+                (values["rollout_index"], values["method"]),
+            ).fetchone()
+        return stored is not None and list(stored) == [values[c] for c in compared]
 
     def rows(self) -> list[dict[str, Any]]:
         """Every row, ordered by (rollout_index, method), JSON columns decoded."""
-        cursor = self._conn.execute(
-            f"SELECT {', '.join(COLUMN_NAMES)} FROM rollouts ORDER BY rollout_index, method"
-        )
         out = []
-        for values in cursor:
-            row = dict(zip(COLUMN_NAMES, values, strict=True))
-            for key in JSON_COLUMNS:
-                row[key] = json.loads(row[key])
-            out.append(row)
+        with _translated(self.path, "read the rows of"):
+            cursor = self._conn.execute(
+                f"SELECT {', '.join(COLUMN_NAMES)} FROM rollouts ORDER BY rollout_index, method"
+            )
+            for values in cursor:
+                row = dict(zip(COLUMN_NAMES, values, strict=True))
+                for key in JSON_COLUMNS:
+                    row[key] = json.loads(row[key])
+                out.append(row)
         return out
 
     def close(self) -> None:
@@ -155,19 +195,57 @@ def _connect(path: Path) -> sqlite3.Connection:
     return conn
 
 
+@contextlib.contextmanager
+def _translated(path: Path, doing: str) -> Iterator[None]:
+    """SQLite errors as one-line StudyDatabaseErrors that say what to do (integrity
+    errors pass: the caller knows what they mean)."""
+    try:
+        yield
+    except sqlite3.IntegrityError:
+        raise
+    except sqlite3.DatabaseError as err:
+        raise StudyDatabaseError(f"{path}: cannot {doing} it: {_advice(path, err)}") from None
+
+
+def _advice(path: Path, err: sqlite3.DatabaseError) -> str:
+    text = str(err)
+    if "readonly" in text or "read-only" in text:
+        return (
+            f"{text} (the file or its folder is read-only); the rows there are kept. Make it "
+            "writable, or copy it somewhere writable and pass that as --db"
+        )
+    if "malformed" in text or "corrupt" in text or "not a database" in text:
+        return (
+            f"{text} (the file is damaged); nothing was written. `sqlite3 {path} .recover` "
+            "may save its rows; run the study into a new --db"
+        )
+    if "locked" in text or "busy" in text:
+        return f"{text} (another process held it for 30 s); try again when it is done"
+    return f"{text}; nothing was written"
+
+
 def _tables(conn: sqlite3.Connection, path: Path) -> set[str]:
     try:
         rows = conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()
     except sqlite3.DatabaseError as err:
+        if "readonly" in str(err) or "locked" in str(err):
+            raise StudyDatabaseError(f"{path}: cannot read it: {_advice(path, err)}") from None
         raise StudyDatabaseError(f"{path} is not an SQLite database ({err}); not touched") from None
     return {name for (name,) in rows}
 
 
-def _initialise(conn: sqlite3.Connection, spec: StudySpec) -> None:
+def _initialise(conn: sqlite3.Connection, spec: StudySpec, path: Path) -> set[str]:
+    """Create the tables unless another process did first (under BEGIN IMMEDIATE, one
+    creator at a time); returns the tables now there."""
     from hocbf import __version__
 
     conn.execute("PRAGMA journal_mode = WAL")
-    with conn:
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        tables = _tables(conn, path)
+        if tables:  # another run created them while this one waited for the lock
+            conn.rollback()
+            return tables
         conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
         columns = ", ".join(f"{name} {kind}" for name, kind in COLUMNS)
         conn.execute(f"CREATE TABLE rollouts ({columns}, UNIQUE (rollout_index, method))")
@@ -182,6 +260,11 @@ def _initialise(conn: sqlite3.Connection, spec: StudySpec) -> None:
                 ("hocbf_version", __version__),
             ],
         )
+        conn.commit()
+    except BaseException:
+        conn.rollback()
+        raise
+    return {"meta", "rollouts"}
 
 
 def _read_meta(conn: sqlite3.Connection, path: Path, tables: set[str]) -> dict[str, str]:
@@ -189,7 +272,8 @@ def _read_meta(conn: sqlite3.Connection, path: Path, tables: set[str]) -> dict[s
         raise StudyDatabaseError(
             f"{path} is not a hocbf study database (its tables: {sorted(tables)}); not touched"
         )
-    meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    with _translated(path, "read the spec of"):
+        meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
     if meta.get("schema_version") != SCHEMA_VERSION or "spec_hash" not in meta:
         raise StudyDatabaseError(
             f"{path}: study database schema {meta.get('schema_version')!r}, this hocbf "

@@ -203,6 +203,8 @@ def by_start(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> str:
         for r in rows
         if r["status"] == "ok" and "start" in r["metrics"]
     }
+    if not start:  # a family without start margins (most user families): no split
+        return ""
     inside = sum(start.values())
     lines = [
         "## By start state",
@@ -241,7 +243,8 @@ def write_summary(db: str | Path, out: str | Path | None = None) -> str:
     with StudyStore.open(db) as store:
         spec, rows = store.spec, store.rows()
     summaries = summarize(rows, spec["methods"])
-    text = markdown(summaries, spec, len(rows)) + "\n" + by_start(rows, spec["methods"])
+    split = by_start(rows, spec["methods"])
+    text = markdown(summaries, spec, len(rows)) + ("\n" + split if split else "")
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.md").write_text(text)
     (out / "summary.csv").write_text(csv_text(summaries))

@@ -1,0 +1,155 @@
+"""Which families a spec may name: the built-ins, registered ones and installed plugins.
+
+Three ways in, none of them from the spec (a spec names a family; nothing it names is
+imported):
+
+- Python: ``hocbf.studies.register_family("unicycle", UnicycleFamily())``.
+- An installed package's entry point in group ``hocbf.families`` (``name = "pkg.mod:obj"``,
+  obj a Family instance or a Family subclass): loaded the first time a spec names it.
+- The command line: ``hocbf study SPEC.toml --plugin mypkg.families`` imports the module
+  named on the command line, which registers its families on import.
+
+Workers (local processes, Ray tasks) find a family the same way: run_study hands them the
+plugin modules to import, and entry points are found on every node where installed.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from collections.abc import Iterable
+from importlib import metadata
+
+from hocbf.errors import HocbfError
+from hocbf.studies.family import Family, check_family
+
+ENTRY_POINT_GROUP = "hocbf.families"
+_REGISTERED: dict[str, Family] = {}
+_ORIGIN: dict[str, str] = {}  # name -> module to import for a worker to have it ("" = none)
+
+
+class PluginError(HocbfError, ImportError):
+    """A --plugin module (or an entry point) could not be imported or registered nothing."""
+
+
+class UnknownFamilyError(HocbfError, KeyError):
+    """No family of that name is registered or installed (the message lists the valid ones)."""
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0])
+
+
+HOW_TO_REGISTER = (
+    "register a family with hocbf.studies.register_family(name, family), an entry point "
+    f"in group '{ENTRY_POINT_GROUP}', or --plugin MODULE on the command line (docs/studies.md)"
+)
+
+
+def register_family(name: str, family: Family, *, replace: bool = False) -> Family:
+    """Make ``family`` available to specs as ``family = "<name>"``; returns it.
+
+    Registering the same family object again (a module imported twice) is a no-op;
+    another family under a taken name is an error unless ``replace``.
+
+    Raises:
+        ValueError / TypeError: the family is malformed (the message says what).
+    """
+    _builtins()
+    if isinstance(family, type) and issubclass(family, Family):
+        family = family()
+    if not getattr(family, "name", ""):
+        family.name = name
+    elif family.name != name:
+        raise ValueError(f"family {family.name!r} registered under another name {name!r}")
+    check_family(name, family)
+    old = _REGISTERED.get(name)
+    if old is not None and old is not family and not replace:
+        raise ValueError(
+            f"a family named {name!r} is already registered ({old!r}); pick another name "
+            "or pass replace=True"
+        )
+    _REGISTERED[name] = family
+    # the module that registered it: a worker process imports it to register it too
+    _ORIGIN[name] = sys._getframe(1).f_globals.get("__name__", "")
+    return family
+
+
+def get_family(name: str) -> Family:
+    """The family called ``name``; an unknown name lists the valid ones and how to add one."""
+    _builtins()
+    if name not in _REGISTERED:
+        _load_entry_point(name)
+    try:
+        return _REGISTERED[name]
+    except KeyError:
+        raise UnknownFamilyError(
+            f"unknown family {name!r} (in process {os.getpid()}); valid: {family_names()}; "
+            f"{HOW_TO_REGISTER}. Every worker process and Ray node needs the same modules"
+        ) from None
+
+
+def family_names() -> list[str]:
+    """Every family a spec may name now: registered ones and installed entry points."""
+    _builtins()
+    return sorted(set(_REGISTERED) | {ep.name for ep in _entry_points()})
+
+
+def worker_modules(name: str) -> tuple[str, ...]:
+    """Modules a fresh process must import to know family ``name`` (none for built-ins
+    and entry points, or a family defined in a script: spawned processes rerun it)."""
+    origin = _ORIGIN.get(name, "")
+    return (
+        ()
+        if origin in ("", "__main__", "__mp_main__") or origin.startswith("hocbf.")
+        else (origin,)
+    )
+
+
+def load_plugins(modules: Iterable[str]) -> None:
+    """Import each module (by its dotted name, as given on the command line)."""
+    for module in modules:
+        if module in sys.modules:
+            continue
+        before = set(_REGISTERED)
+        try:
+            importlib.import_module(module)
+        except ImportError as err:
+            raise PluginError(
+                f"--plugin {module}: cannot import it ({err}); is it installed or on PYTHONPATH?"
+            ) from None
+        if set(_REGISTERED) == before:
+            raise PluginError(
+                f"--plugin {module}: importing it registered no family; call "
+                "hocbf.studies.register_family(name, family) at its top level"
+            )
+
+
+def _entry_points():
+    return metadata.entry_points(group=ENTRY_POINT_GROUP)
+
+
+def _load_entry_point(name: str) -> None:
+    for ep in _entry_points():
+        if ep.name != name:
+            continue
+        try:
+            obj = ep.load()
+        except Exception as err:  # the package's own import error, said once, clearly
+            raise PluginError(
+                f"entry point {name!r} ({ep.value}) in group '{ENTRY_POINT_GROUP}' failed to "
+                f"load: {type(err).__name__}: {err}"
+            ) from err
+        if name not in _REGISTERED:  # the module may have registered it itself
+            register_family(name, obj)
+        _ORIGIN[name] = ""  # every node finds it through its own entry points
+        return
+
+
+def _builtins() -> None:
+    if "arm" not in _REGISTERED:
+        from hocbf.studies.families import FAMILIES
+
+        for key, fam in FAMILIES.items():
+            _REGISTERED.setdefault(key, fam)
+            _ORIGIN.setdefault(key, "")
