@@ -52,21 +52,33 @@ def _study(args: argparse.Namespace) -> int:
     if (args.spec is None) == (args.summary is None):
         print("hocbf study: give a SPEC.toml to run, or --summary DB", file=sys.stderr)
         return 2
-    if args.address is not None and args.backend != "ray":
-        print("hocbf study: --address is for the Ray backend; add --backend ray", file=sys.stderr)
-        return 2
+    for flag, value in (("--address", args.address), ("--min-cpus", args.min_cpus)):
+        if value is not None and args.backend != "ray":
+            print(f"hocbf study: {flag} is for the Ray backend; add --backend ray", file=sys.stderr)
+            return 2
     try:
         if args.summary is not None:
             from hocbf.studies.summary import write_summary
 
             print(write_summary(args.summary, args.out), end="")
             return 0
+        from hocbf.studies.registry import load_plugins
         from hocbf.studies.run import run_study
         from hocbf.studies.spec import load_spec
 
+        plugins = tuple(args.plugin or ())
+        load_plugins(plugins)  # before the spec: it may name a family they register
         spec = load_spec(args.spec)
         db = args.db if args.db is not None else Path(args.spec.stem + ".sqlite")
-        result = run_study(spec, db, args.backend, args.workers, args.address)
+        result = run_study(
+            spec,
+            db,
+            args.backend,
+            args.workers,
+            args.address,
+            plugins=plugins,
+            min_cpus=args.min_cpus,
+        )
     except HocbfError as err:
         print(f"hocbf study: {err}", file=sys.stderr)
         return 2
@@ -151,6 +163,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=_positive_int, help="local worker processes (default: all cores)"
     )
     study.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    study.add_argument(
+        "--plugin",
+        action="append",
+        metavar="MODULE",
+        help="import this module first: it registers study families (repeatable; every "
+        "worker imports it too)",
+    )
+    study.add_argument(
+        "--min-cpus",
+        type=_positive_int,
+        metavar="N",
+        help="Ray: wait up to 60 s for the cluster to offer N CPUs (nodes that join late)",
+    )
     study.add_argument("--summary", type=Path, metavar="DB", help="summarise this database")
     study.add_argument("--out", type=Path, help="summary folder (default: <DB>-summary)")
     study.set_defaults(func=_study)

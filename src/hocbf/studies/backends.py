@@ -165,8 +165,9 @@ def make_backend(
 ):
     """The backend called ``name`` ("local" or "ray")."""
     if name == "local":
-        if address is not None or min_cpus is not None:
-            raise ValueError("--address and --min-cpus are for the Ray backend; add --backend ray")
+        for flag, value in (("--address", address), ("--min-cpus", min_cpus)):
+            if value is not None:
+                raise ValueError(f"{flag} is for the Ray backend; add --backend ray")
         return LocalBackend(workers, plugins)
     if name == "ray":
         return RayBackend(address, workers, plugins, min_cpus)
