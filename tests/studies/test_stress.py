@@ -82,9 +82,7 @@ def test_obstacle_line_crosses_the_reference_path_at_right_angles():
 
     d0 = distance(0.0)
     assert d0 == pytest.approx(0.0126, abs=5e-4)
-    assert sorted([distance(0.1), distance(-0.1)]) == pytest.approx(
-        [0.1 - d0, 0.1 + d0], abs=2e-3
-    )
+    assert sorted([distance(0.1), distance(-0.1)]) == pytest.approx([0.1 - d0, 0.1 + d0], abs=2e-3)
     point, normal = crossing_line()
     assert np.linalg.norm(normal) == pytest.approx(1.0)
     assert np.linalg.norm(np.add(point, normal)) > np.linalg.norm(point)  # away from base
@@ -120,9 +118,7 @@ def test_default_methods_are_read_from_METHODS():
 
 def test_one_and_two_workers_give_identical_cells(serial, parallel):
     assert len(serial.cells) == 4 * len(TEST_METHODS)
-    assert [_deterministic(c) for c in serial.cells] == [
-        _deterministic(c) for c in parallel.cells
-    ]
+    assert [_deterministic(c) for c in serial.cells] == [_deterministic(c) for c in parallel.cells]
 
 
 def test_the_test_grid_has_certified_infeasible_qps(serial):

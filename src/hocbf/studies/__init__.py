@@ -21,6 +21,7 @@ from hocbf.studies.registry import (
     family_names,
     get_family,
     register_family,
+    unregister_family,
 )
 from hocbf.studies.result import StudyResult
 
@@ -39,4 +40,5 @@ __all__ = [
     "family_names",
     "get_family",
     "register_family",
+    "unregister_family",
 ]

@@ -75,6 +75,16 @@ def register_family(name: str, family: Family, *, replace: bool = False) -> Fami
     return family
 
 
+def unregister_family(name: str) -> None:
+    """Forget a registered family (e.g. in a notebook or a test); built-ins stay."""
+    from hocbf.studies.families import FAMILIES
+
+    if name in FAMILIES:
+        raise ValueError(f"the built-in family {name!r} cannot be unregistered")
+    _REGISTERED.pop(name, None)
+    _ORIGIN.pop(name, None)
+
+
 def get_family(name: str) -> Family:
     """The family called ``name``; an unknown name lists the valid ones and how to add one."""
     _builtins()
