@@ -3,6 +3,7 @@
 import io
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,7 @@ from hocbf.studies.spec import parse_spec
 from hocbf.studies.store import StudyStore
 
 CENTRE, RADIUS = (1.0, 0.2), 0.5
+HERE = str(Path(__file__).resolve().parent)
 
 
 def coast(inputs):
@@ -112,8 +114,8 @@ def test_a_spec_imports_nothing_it_names(tmp_path):
 
 def test_an_installed_entry_point_family_is_found_by_name(tmp_path, monkeypatch):
     (tmp_path / "coastpkg.py").write_text(
-        "import sys\nsys.path.insert(0, %r)\n" % str(__import__("pathlib").Path(__file__).parent)
-        + "from test_study_registry import coasting_family\nFAMILY = coasting_family()\n"
+        f"import sys\nsys.path.insert(0, {HERE!r})\n"
+        "from test_study_registry import coasting_family\nFAMILY = coasting_family()\n"
     )
     info = tmp_path / "coastpkg-1.0.dist-info"
     info.mkdir()
@@ -180,7 +182,7 @@ def test_a_plugin_module_registers_its_family_for_the_cli(tmp_path, capsys, monk
     (tmp_path / "coast_plugin.py").write_text(
         textwrap.dedent(f"""
         import sys
-        sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
+        sys.path.insert(0, {HERE!r})
         from test_study_registry import coasting_family
         from hocbf.studies import register_family
         register_family("coast_cli", coasting_family())

@@ -1,5 +1,6 @@
 """A family of the user's own (the example unicycle) through every path a built-in takes."""
 
+import io
 import os
 import signal
 import sqlite3
@@ -61,7 +62,7 @@ def test_unicycle_study_killed_and_resumed_via_plugin_equals_an_uninterrupted_ru
     assert len(keys) == len(resumed) == total
     assert all(keys[r["rollout_index"], r["method"]] == r for r in before)  # byte for byte
 
-    run_study(spec, tmp_path / "once.sqlite", workers=1, stream=open(os.devnull, "w"))
+    run_study(spec, tmp_path / "once.sqlite", workers=1, stream=io.StringIO())
     with StudyStore.open(tmp_path / "once.sqlite") as store:
         uninterrupted = store.rows()
     assert comparable(resumed) == comparable(uninterrupted)
