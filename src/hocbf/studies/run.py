@@ -91,7 +91,7 @@ def run_study(
         total = spec.n_rollouts * len(spec.methods)
         todo = total - len(finished)
         if todo:
-            store.check_writable()
+            store.check_writable(todo)
             check_disk(Path(db), todo)
         stream.write(
             f"study {spec.name or spec.family}: {spec.n_rollouts} rollouts x "

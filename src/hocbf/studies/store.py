@@ -113,9 +113,9 @@ class StudyStore:
         with _translated(self.path, "count the rows of"):
             return int(self._conn.execute("SELECT COUNT(*) FROM rollouts").fetchone()[0])
 
-    def check_writable(self) -> None:
+    def check_writable(self, rows_to_write: int) -> None:
         """StudyDatabaseError now, before any rollout runs, if rows cannot be written."""
-        with _translated(self.path, "write rows to"):
+        with _translated(self.path, f"write the {rows_to_write} rows still to write to"):
             self._conn.execute("BEGIN IMMEDIATE")
             try:  # a real write, rolled back: read-only files only fail on writing
                 self._conn.execute("UPDATE meta SET value = value WHERE key = 'schema_version'")
