@@ -92,7 +92,9 @@ def test_a_read_only_database_with_rows_to_write_is_refused_before_running(
     spec, db = study_db(tmp_path, 3)
     before = digest(db)
     read_only(db)
-    one_line_exit_2(capsys, ["study", str(spec), "--db", str(db)], "read-only", "297 rows still to write")
+    one_line_exit_2(
+        capsys, ["study", str(spec), "--db", str(db)], "read-only", "297 rows still to write"
+    )
     assert digest(db) == before
 
 
