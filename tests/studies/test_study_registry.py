@@ -158,6 +158,15 @@ def test_a_malformed_family_is_refused_at_registration(family, message):
     assert "bad" not in family_names()
 
 
+def test_the_built_in_families_pass_the_registration_checks():
+    from hocbf.studies.families import FAMILIES
+    from hocbf.studies.family import check_family
+
+    for name, family in FAMILIES.items():
+        check_family(name, family)
+        assert family.horizon_parameters() == ("duration", "dt")
+
+
 def test_a_taken_name_is_refused(coasting):
     with pytest.raises(ValueError, match="'coasting' is already registered"):
         register_family("coasting", coasting_family())
@@ -176,6 +185,13 @@ def test_cli_plugin_errors_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
     assert main(["study", str(spec), "--db", db, "--plugin", "empty_plugin"]) == 2
     err = capsys.readouterr().err
     assert "registered no family" in err and err.count("\n") == 1
+    (tmp_path / "bad_plugin.py").write_text(
+        "from hocbf.studies import Family, register_family\n"
+        "register_family('bad_one', Family(methods=('m',)))\n"
+    )
+    assert main(["study", str(spec), "--db", db, "--plugin", "bad_plugin"]) == 2
+    err = capsys.readouterr().err
+    assert "--plugin bad_plugin: TypeError: family 'bad_one': parameters must be" in err
 
 
 def test_a_plugin_module_registers_its_family_for_the_cli(tmp_path, capsys, monkeypatch):

@@ -128,6 +128,8 @@ def load_plugins(modules: Iterable[str]) -> None:
             raise PluginError(
                 f"--plugin {module}: cannot import it ({err}); is it installed or on PYTHONPATH?"
             ) from None
+        except (TypeError, ValueError) as err:  # e.g. a malformed family it registers
+            raise PluginError(f"--plugin {module}: {type(err).__name__}: {err}") from err
         if set(_REGISTERED) == before:
             raise PluginError(
                 f"--plugin {module}: importing it registered no family; call "
