@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from hocbf.cli import main
 
 API_METRICS = {
@@ -36,3 +38,15 @@ def test_reproduce_one_scenario_writes_summary_and_figures(tmp_path):
 def test_unknown_scenario_is_a_clear_error(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--only", "case7"]) == 2
     assert "valid names" in capsys.readouterr().err
+
+
+def test_study_help_names_the_plugin_and_ray_options(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    text = capsys.readouterr().out
+    assert "--plugin MODULE" in text and "--min-cpus N" in text
+
+
+def test_study_min_cpus_needs_the_ray_backend(tmp_path, capsys):
+    assert main(["study", str(tmp_path / "x.toml"), "--min-cpus", "2"]) == 2
+    assert "--min-cpus is for the Ray backend" in capsys.readouterr().err

@@ -90,6 +90,18 @@ def test_the_generic_measure_finds_b_between_samples(coasting):
     assert result.metrics()["min_b"] == [pytest.approx(b(1.0), abs=1e-12)]
 
 
+def test_a_setup_without_a_filter_for_a_method_stops_the_study(tmp_path):
+    family = coasting_family()
+    family.methods = ("unfiltered", "hocbf")
+    register_family("two_methods", family)
+    try:
+        spec = parse_spec({"family": "two_methods", "seed": 1, "n_rollouts": 1, "methods": "all"})
+        with pytest.raises(TypeError, match=r"no filter for methods \['hocbf'\]"):
+            run_study(spec, tmp_path / "t.sqlite", workers=1, stream=io.StringIO())
+    finally:
+        unregister_family("two_methods")
+
+
 def test_an_unknown_family_names_the_valid_ones_and_how_to_register_one():
     with pytest.raises(StudySpecError) as err:
         parse_spec({"family": "unicycle", "seed": 1, "n_rollouts": 1, "methods": "all"})

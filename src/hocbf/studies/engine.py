@@ -47,7 +47,7 @@ BATCH_THREADS = 1
 
 def build(family: Family, inputs: Inputs) -> Any:
     """``family.build(inputs)``, checked to offer what a rollout reads."""
-    return check_setup(family.name, family.build(inputs))
+    return check_setup(family, family.build(inputs))
 
 
 def loop_arguments(family: Family, scenario: Any, method: str) -> dict[str, Any]:

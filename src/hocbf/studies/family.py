@@ -21,6 +21,7 @@ family").
 from __future__ import annotations
 
 import keyword
+import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -76,7 +77,8 @@ class Setup:
             )
         for name in ("dt", "duration"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if not (ok and np.isfinite(value) and value > 0):
                 raise ValueError(f"Setup.{name} must be a finite number > 0 [s], got {value!r}")
         check_steps(self.duration, self.dt)
 
@@ -89,9 +91,6 @@ class Setup:
                 f"unknown method {method!r}; this setup has {sorted(self.filters)}"
             ) from None
         return make()
-
-    def measured_barriers(self) -> tuple[Any, ...]:
-        return tuple(self.barriers() if callable(self.barriers) else self.barriers)
 
 
 def measured_barriers(setup: Any) -> tuple[Any, ...]:
@@ -229,12 +228,20 @@ def check_family(name: str, family: Family) -> None:
         raise ValueError(f"{where}: horizon {horizon} names parameters it does not have")
 
 
-def check_setup(family_name: str, setup: Any) -> Any:
-    """``setup`` if it offers every attribute a rollout reads; TypeError otherwise."""
+def check_setup(family: Family, setup: Any) -> Any:
+    """``setup`` if it offers every attribute a rollout reads and a filter for every
+    method; TypeError (a bug in the family, which stops the study) otherwise."""
     missing = [a for a in SETUP_ATTRIBUTES if not hasattr(setup, a)]
     if missing:
         raise TypeError(
-            f"family {family_name!r}: build() returned {type(setup).__name__} without "
+            f"family {family.name!r}: build() returned {type(setup).__name__} without "
             f"{missing}; return a hocbf.studies.Setup"
         )
+    if isinstance(setup, Setup):
+        absent = [m for m in family.methods if m not in setup.filters]
+        if absent:
+            raise TypeError(
+                f"family {family.name!r}: build() gave no filter for methods {absent}; "
+                "Setup.filters needs one entry per method (lambda: None for no filter)"
+            )
     return setup
