@@ -1,6 +1,7 @@
 """Registering families: from Python, from an entry point, from --plugin; a spec is data."""
 
 import io
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -230,3 +231,56 @@ def test_a_plugin_module_registers_its_family_for_the_cli(tmp_path, capsys, monk
         unregister_family("coast_cli")
     assert "| unfiltered | 2 | 0 |" in capsys.readouterr().out
     assert (tmp_path / "sum" / "min_b.png").stat().st_size > 0
+
+
+SCRIPT = """
+import io
+import os
+import os
+import subprocess
+import numpy as np
+import hocbf
+from hocbf.models import disc_obstacle, double_integrator
+from hocbf.studies import POSITIVE, Family, Parameter, Setup, register_family
+
+
+def build(p):
+    system = double_integrator(2)
+    bar = hocbf.HOCBF(system, disc_obstacle((1.0, 0.2), 0.5), [hocbf.Linear(1.0)] * 2)
+    zero = lambda t, x: np.zeros(2)
+    return Setup(system, [bar], {"unfiltered": lambda: None}, lambda: zero, [0, 0, p["v0"], 0],
+                 dt=0.1, duration=1.0)
+
+
+# at the top level: spawned workers rerun this part of the script, so they know it too
+speed = Parameter("v0", 1.0, "m/s", "speed", POSITIVE)
+register_family("scripted", Family(parameters=(speed,), methods=("unfiltered",), build=build))
+
+if __name__ == "__main__":
+    from hocbf.studies.run import run_study
+    from hocbf.studies.spec import parse_spec
+
+    spec = parse_spec({"family": "scripted", "seed": 1, "n_rollouts": 4, "methods": "all"})
+    result = run_study(spec, "s.sqlite", workers=2, stream=io.StringIO())
+    print("written", result.written, "driver", os.getpid())
+"""
+
+
+def test_a_family_registered_in_a_script_reaches_spawned_workers(tmp_path):
+    from user_family_cases import cli_env
+
+    (tmp_path / "script.py").write_text(SCRIPT)
+    done = subprocess.run(
+        [sys.executable, "script.py"],
+        cwd=tmp_path,
+        env=cli_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "written 4" in done.stdout
+    driver = done.stdout.split()[-1]
+    with StudyStore.open(tmp_path / "s.sqlite") as store:
+        pids = {r["worker"].split(":")[1] for r in store.rows()}
+    assert driver not in pids  # the rows were run by the spawned workers
