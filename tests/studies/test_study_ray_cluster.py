@@ -82,6 +82,22 @@ def test_rows_equal_the_local_backends_when_a_node_dies_mid_study(tmp_path, clus
     assert len({r["worker"] for r in by_ray}) >= 2  # the rows came from several processes
 
 
+def test_a_node_without_the_family_module_stops_the_study_with_one_line(tmp_path, cluster):
+    # registered here, in a test module the nodes cannot import: the first task says so
+    from test_study_registry import coasting_family
+
+    from hocbf.studies import PluginError, register_family, unregister_family
+
+    register_family("coasting_here", coasting_family())
+    try:
+        spec = parse_spec({"family": "coasting_here", "seed": 1, "n_rollouts": 2, "methods": "all"})
+        with pytest.raises(PluginError, match="cannot import it in process") as err:
+            run_study(spec, tmp_path / "r.sqlite", backend="ray", stream=io.StringIO())
+    finally:
+        unregister_family("coasting_here")
+    assert "\n" not in str(err.value) and "test_study_ray_cluster" in str(err.value)
+
+
 def test_too_few_cpus_after_the_wait_is_a_clear_error(cluster):
     backend = RayBackend(min_cpus=99)
     backend.wait_s = 0.5

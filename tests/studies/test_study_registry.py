@@ -194,7 +194,7 @@ def test_cli_plugin_errors_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     db = str(tmp_path / "s.sqlite")
     assert main(["study", str(spec), "--db", db, "--plugin", "no_such_module_xyz"]) == 2
-    assert "--plugin no_such_module_xyz: cannot import it" in capsys.readouterr().err
+    assert "plugin module no_such_module_xyz: cannot import it" in capsys.readouterr().err
     assert main(["study", str(spec), "--db", db, "--plugin", "empty_plugin"]) == 2
     err = capsys.readouterr().err
     assert "registered no family" in err and err.count("\n") == 1
@@ -204,7 +204,7 @@ def test_cli_plugin_errors_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
     )
     assert main(["study", str(spec), "--db", db, "--plugin", "bad_plugin"]) == 2
     err = capsys.readouterr().err
-    assert "--plugin bad_plugin: TypeError: family 'bad_one': parameters must be" in err
+    assert "plugin module bad_plugin: TypeError: family 'bad_one': parameters must be" in err
 
 
 def test_a_plugin_module_registers_its_family_for_the_cli(tmp_path, capsys, monkeypatch):

@@ -116,7 +116,7 @@ class RayBackend:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for ref in done:
-                    yield from ray.get(ref)
+                    yield from _get(ray, ref)
                 if not fixed:  # nodes may have joined or left
                     self.workers = _cluster_cpus(ray)
                 room = max(2 * self.workers - len(pending), 0 if pending else 1)
@@ -136,6 +136,18 @@ class RayBackend:
                     f"fewer than the {self.min_cpus} asked for; are its nodes up?"
                 )
             time.sleep(0.2)
+
+
+def _get(ray, ref) -> list[Row]:
+    """The rows of a finished task; a HocbfError raised in it (e.g. a node without the
+    plugin module) is raised here as itself, one line, not wrapped in Ray's traceback."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as err:
+        cause = getattr(err, "cause", None)
+        if isinstance(cause, HocbfError):
+            raise cause from None
+        raise
 
 
 def _cluster_cpus(ray) -> int:

@@ -126,13 +126,14 @@ def load_plugins(modules: Iterable[str]) -> None:
             importlib.import_module(module)
         except ImportError as err:
             raise PluginError(
-                f"--plugin {module}: cannot import it ({err}); is it installed or on PYTHONPATH?"
+                f"plugin module {module}: cannot import it in process {os.getpid()} ({err}); "
+                "is it installed or on PYTHONPATH (on every node)?"
             ) from None
         except (TypeError, ValueError) as err:  # e.g. a malformed family it registers
-            raise PluginError(f"--plugin {module}: {type(err).__name__}: {err}") from err
+            raise PluginError(f"plugin module {module}: {type(err).__name__}: {err}") from err
         if set(_REGISTERED) == before:
             raise PluginError(
-                f"--plugin {module}: importing it registered no family; call "
+                f"plugin module {module}: importing it registered no family; call "
                 "hocbf.studies.register_family(name, family) at its top level"
             )
 
