@@ -21,6 +21,7 @@ from hocbf.qp import (
     solve_qp,
 )
 from hocbf.qp.backends import RawFlag, RawResult
+from hocbf.qp.verify import ROW_NORM_FLOOR
 
 # --- residual --------------------------------------------------------------------------
 
@@ -42,10 +43,16 @@ def test_residual_scales_a_row_by_its_largest_coefficient():
     assert residual(qp, np.zeros(2)) == pytest.approx(1.0)
 
 
-def test_residual_does_not_scale_rows_with_small_coefficients_up():
-    # 0.1 u1 >= 0.5 at u = 0: scale max(1, 0.1) = 1, residual is the raw gap 0.5.
+def test_residual_scales_rows_with_small_coefficients_up():
+    # 0.1 u1 >= 0.5 at u = 0: the row's half-space u1 >= 5 is 5 away, not 0.5.
     qp = QP.checked(np.eye(1), np.zeros(1), [[0.1]], [0.5], [-9.0], [9.0])
-    assert residual(qp, np.zeros(1)) == pytest.approx(0.5)
+    assert residual(qp, np.zeros(1)) == pytest.approx(5.0)
+
+
+def test_residual_of_zero_row_uses_the_floor():
+    # 0 u >= 1e-15: judged on the floor's scale, 1e-15 / 1e-12 = 1e-3 > PRIMAL_TOL.
+    qp = QP.checked(np.eye(1), np.zeros(1), [[0.0]], [1e-15], [-9.0], [9.0])
+    assert residual(qp, np.zeros(1)) == pytest.approx(1e-15 / ROW_NORM_FLOOR)
 
 
 def test_residual_counts_box_violation_unscaled():
@@ -187,7 +194,7 @@ def test_lp_least_violation_of_one_row_matches_vertex_enumeration(qp):
     # A linear function peaks at a vertex of the box: enumerate all 2^n of them.
     vertices = itertools.product(*zip(qp.lower, qp.upper, strict=True))
     best = max(float(qp.A[0] @ np.array(v)) for v in vertices)
-    expected = max(0.0, (qp.c[0] - best) / max(1.0, np.abs(qp.A[0]).max()))
+    expected = max(0.0, (qp.c[0] - best) / max(ROW_NORM_FLOOR, np.abs(qp.A[0]).max()))
     assert least_violation(qp)[1] == pytest.approx(expected, abs=1e-8)
 
 

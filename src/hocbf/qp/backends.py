@@ -7,7 +7,10 @@ Nothing here is trusted: :func:`hocbf.qp.solve_qp` verifies every claim.
 Backends and their formats:
 
 * ``daqp`` (default, required dependency): ``blower <= [u; A u] <= bupper``, the
-  first n entries being simple bounds. Takes +-inf directly (tested against quadprog
+  first n entries being simple bounds. Each row is handed divided by its scale
+  :func:`~hocbf.qp.problem.row_scales` (unit inf-norm), so DAQP's primal tolerance
+  applies to the measure :mod:`hocbf.qp.verify` checks, and widely scaled feasible QPs
+  are no longer called infeasible. Takes +-inf directly (tested against quadprog
   on random problems with infinite bounds: same points and flags as with +-1e30).
 * ``quadprog`` (GPL, optional): ``min 1/2 u'Gu - a'u  s.t.  C' u >= b``; signals
   infeasibility only through a ValueError message.
@@ -30,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hocbf.errors import HocbfError, SolverNotInstalledError
-from hocbf.qp.problem import QP
+from hocbf.qp.problem import QP, row_scales
 
 
 class UnknownSolverError(HocbfError, ValueError):
@@ -141,14 +144,20 @@ def solve_daqp(qp: QP, primal_tol: float | None = None) -> RawResult:
     inf_rows = _INF_ROWS.get(k)
     if inf_rows is None:
         inf_rows = _INF_ROWS.setdefault(k, np.full(k, np.inf))
+    A, c = qp.A, qp.c
+    if k:
+        # unit rows: DAQP misjudges feasibility when row norms span many decades
+        # divided as PreparedQP's compiled prepare step does: both hand DAQP the same bits
+        scale = row_scales(A)
+        A, c = A / scale[:, None], c / scale
     # A u >= c is c <= A u <= +inf; the first n entries are the box.
     bupper = np.concatenate((qp.upper, inf_rows))
-    blower = np.concatenate((qp.lower, qp.c))
+    blower = np.concatenate((qp.lower, c))
     if primal_tol is None:
-        x, _, exitflag, info = daqp.solve(qp.H, qp.q, qp.A, bupper, blower, sense)
+        x, _, exitflag, info = daqp.solve(qp.H, qp.q, A, bupper, blower, sense)
     else:
         x, _, exitflag, info = daqp.solve(
-            qp.H, qp.q, qp.A, bupper, blower, sense, primal_tol=primal_tol
+            qp.H, qp.q, A, bupper, blower, sense, primal_tol=primal_tol
         )
     return daqp_result(x, exitflag, info["iterations"])
 

@@ -4,9 +4,16 @@ The per-step path of the safety filters: the filter's compiled terms write H, q,
 box and the rows straight into these arrays, one DAQP call solves (through ctypes where
 :mod:`hocbf.qp.daqp_direct` allows it), and a small compiled residual checks the point, so
 a step allocates only what it returns. Every outcome other
-than "DAQP says optimal and the residual is within PRIMAL_TOL" goes through the general
-:func:`hocbf.qp.solve.verify` on a :class:`QP` copy, with the same statuses and reasons
-as :func:`hocbf.qp.solve_qp`.
+than "the data are finite, DAQP says optimal and the residual is within PRIMAL_TOL" goes
+through the general :func:`hocbf.qp.solve.verify` on a :class:`QP` copy, with the same
+statuses and reasons as :func:`hocbf.qp.solve_qp`.
+
+Before DAQP runs, one small compiled Function divides every row by its scale
+:func:`hocbf.qp.problem.row_scales` into private buffers, which DAQP reads (the filters'
+own buffers keep the unscaled rows). The compiled residual is then the measure of
+:mod:`hocbf.qp.verify` on the scaled rows, where it needs no further scaling, and it
+also checks the data (finite H, f, A, c; a box with no NaN, lower < +inf, upper > -inf,
+lower <= upper): non-finite data reach DAQP, which always returns, but never an OPTIMAL.
 
 Layout (DAQP's): ``blower <= [u; A u] <= bupper``, the first n entries the box.
 """
@@ -21,7 +28,7 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction
 from hocbf.qp.backends import _load, daqp_result
 from hocbf.qp.daqp_direct import direct_solver
-from hocbf.qp.problem import QP, QPSolution, QPStatus
+from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPSolution, QPStatus
 from hocbf.qp.solve import OPTIMAL_REASON, verify
 from hocbf.qp.verify import PRIMAL_TOL
 
@@ -47,21 +54,33 @@ class PreparedQP:
 
     def __init__(self, n: int, k: int, row_names: tuple[str, ...] = ()) -> None:
         self.n, self.k, self.row_names = n, k, row_names
-        check = CompiledFunction(_residual_function(n, k), compile="vm")
-        self._check = check
-        self._u, a_flat, self.blower, self.bupper = check.inputs
-        self.A = a_flat.reshape(k, n)
-        self.bupper[n:] = np.inf
-        self._verdict, self._clipped = check.outputs
         self.H = np.eye(n)
         self.f = np.zeros(n)
+        self.bupper = np.zeros(n + k)
+        self.bupper[n:] = np.inf
+        prepare = CompiledFunction(_prepare_function(n, k), compile="vm")
+        self._prepare = prepare
+        a_flat, self.blower = prepare.inputs
+        self.A = a_flat.reshape(k, n)
+        a_scaled, blower_scaled = prepare.outputs
+        check = CompiledFunction(
+            _residual_function(n, k),
+            compile="vm",
+            inputs=(None, a_scaled, blower_scaled, self.bupper, self.H.reshape(-1), self.f),
+        )
+        self._check = check
+        self._u = check.inputs[0]
+        self._verdict, self._clipped = check.outputs
         self.residual = math.nan
         # DAQP copies sense into its own workspace, so one zero array serves every call.
         self._sense = np.zeros(n + k, dtype=np.intc)
         self._daqp = _load("daqp")
-        # The direct call writes the point straight into the residual check's input.
+        # DAQP reads the scaled rows; the direct call writes the point straight into the
+        # residual check's input.
+        self._A_scaled = a_scaled.reshape(k, n)
+        self._blower_scaled = blower_scaled
         self._direct = direct_solver(
-            self.H, self.f, self.A, self.bupper, self.blower, self._sense, self._u
+            self.H, self.f, self._A_scaled, self.bupper, blower_scaled, self._sense, self._u
         )
         self._raw: tuple[np.ndarray | None, int, int | None] = (None, 0, None)
 
@@ -76,6 +95,7 @@ class PreparedQP:
     def solve_point(self) -> np.ndarray | None:
         """Solve with DAQP; the point clipped to the box (a new array) if DAQP reports
         optimal and its residual is <= PRIMAL_TOL, else None (then see :meth:`solution`)."""
+        self._prepare.evaluate()
         direct = self._direct
         if direct is not None:
             direct.solve()
@@ -83,7 +103,7 @@ class PreparedQP:
             self._raw = (None, exitflag, direct.iterations)
         else:
             x, _, exitflag, info = self._daqp.solve(
-                self.H, self.f, self.A, self.bupper, self.blower, self._sense
+                self.H, self.f, self._A_scaled, self.bupper, self._blower_scaled, self._sense
             )
             self._raw = (x, exitflag, info["iterations"])
             if exitflag > 0:
@@ -91,10 +111,10 @@ class PreparedQP:
         if exitflag <= 0:
             return None
         self._check.evaluate()
-        res, total = self._verdict.tolist()
-        # total = sum(u) is finite iff u is (barring overflow, which the general check
-        # handles): the residual alone would hide a NaN, as fmax drops it.
-        if res <= PRIMAL_TOL and math.isfinite(total):
+        res, total, box_faults = self._verdict.tolist()
+        # Non-finite data reach DAQP (it always returns), never an OPTIMAL: the residual
+        # alone would hide a NaN, as fmax drops it. solution() then names the entry.
+        if res <= PRIMAL_TOL and math.isfinite(total) and not box_faults:
             self.residual = res
             # The residual is verified <= PRIMAL_TOL; clipping removes only that round-off.
             return self._clipped.copy()
@@ -134,20 +154,52 @@ class PreparedQP:
         )
 
 
+def _prepare_function(n: int, k: int) -> ca.Function:
+    """(A row-major, blower) -> (A scaled, blower scaled): row i and c_i divided by
+    ``max(||a_i||_inf, ROW_NORM_FLOOR)`` (qp.problem.row_scales), the box part copied."""
+    a_flat = ca.SX.sym("A", n * k)
+    lo = ca.SX.sym("blower", n + k)
+    rows, rhs = [], []
+    for i in range(k):
+        row = a_flat[i * n : (i + 1) * n]
+        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(row)))
+        rows.append(row / scale)
+        rhs.append(lo[n + i] / scale)
+    a_out = ca.vertcat(*rows) if k else ca.SX(0, 1)
+    return ca.Function(
+        "qp_prepare", [a_flat, lo], [ca.densify(a_out), ca.densify(ca.vertcat(lo[:n], *rhs))]
+    )
+
+
 def _residual_function(n: int, k: int) -> ca.Function:
-    """(u, A row-major, blower, bupper) -> [residual(qp, u), sum(u)] (as in qp.verify),
-    and u clipped to the box."""
+    """(u, scaled A row-major, scaled blower, bupper, H, f) -> [residual, data sum, box
+    faults], and u clipped to the box.
+
+    residual: the measure of qp.verify, the rows being already divided by their scales.
+    data sum: of u, the scaled A and c, H and f; finite iff every entry is (a NaN/inf in
+        a row survives its scaling; an overflow only sends the step to the general check).
+    box faults: coordinates whose bounds are not ``lower <= upper`` with lower < +inf and
+        upper > -inf (a comparison with NaN is false, so a NaN bound is a fault). The
+        fmax chain of the residual drops NaN, so these two outputs guard it.
+    """
     u = ca.SX.sym("u", n)
     a_flat = ca.SX.sym("A", n * k)
     lo = ca.SX.sym("blower", n + k)
     hi = ca.SX.sym("bupper", n + k)
+    h_flat = ca.SX.sym("H", n * n)
+    f = ca.SX.sym("f", n)
     worst = ca.SX(0.0)
+    faults = ca.SX(0.0)
     for j in range(n):
         worst = ca.fmax(worst, ca.fmax(lo[j] - u[j], u[j] - hi[j]))
+        faults += 1 - (lo[j] <= hi[j]) * (lo[j] < ca.inf) * (hi[j] > -ca.inf)
     for i in range(k):
         row = a_flat[i * n : (i + 1) * n]
-        gap = lo[n + i] - ca.dot(row, u)
-        scale = ca.fmax(1.0, ca.mmax(ca.fabs(row)))
-        worst = ca.fmax(worst, gap / scale)
+        worst = ca.fmax(worst, lo[n + i] - ca.dot(row, u))
+    total = ca.sum1(u) + ca.sum1(a_flat) + ca.sum1(lo[n:]) + ca.sum1(h_flat) + ca.sum1(f)
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
-    return ca.Function("qp_residual", [u, a_flat, lo, hi], [ca.vertcat(worst, ca.sum1(u)), clipped])
+    return ca.Function(
+        "qp_residual",
+        [u, a_flat, lo, hi, h_flat, f],
+        [ca.densify(ca.vertcat(worst, total, faults)), ca.densify(clipped)],
+    )

@@ -15,6 +15,21 @@ from numpy.typing import ArrayLike
 
 from hocbf.errors import BoundsError, DimensionError, HocbfError
 
+ROW_NORM_FLOOR = 1e-12
+"""Rows with ``||a_i||_inf`` below this are zero rows, scaled by the floor; the violation
+measure that uses it is documented in :mod:`hocbf.qp.verify`."""
+
+
+def row_scales(A: np.ndarray) -> np.ndarray:
+    """(k,) scale ``max(||A_i||_inf, ROW_NORM_FLOOR)`` of each general row of A (k, n).
+
+    The one row scale of the library (see :mod:`hocbf.qp.verify`): residuals divide
+    by it and DAQP is handed the rows divided by it.
+    """
+    if A.shape[0] == 0:
+        return np.ones(0)
+    return np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=1))
+
 
 class QPError(HocbfError, ValueError):
     """QP data are malformed in a way that is not a shape or a bound (NaN, H not SPD)."""

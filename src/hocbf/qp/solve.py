@@ -6,7 +6,7 @@ import math
 
 from hocbf.qp.backends import RawFlag, RawResult, solve_raw
 from hocbf.qp.problem import QP, QPSolution, QPStatus
-from hocbf.qp.verify import PRIMAL_TOL, min_worst_violation, residual, worst_row
+from hocbf.qp.verify import PRIMAL_TOL, data_fault, min_worst_violation, residual, worst_row
 
 # Constant text on the hot path: formatting a float costs about a microsecond per step.
 OPTIMAL_REASON = "backend reported optimal and the point's residual is within PRIMAL_TOL"
@@ -17,6 +17,8 @@ def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
 
     Verification (the backend's flag is a claim, not a fact):
 
+    * data not finite (NaN/inf in H, q, A, c, a NaN or inverted bound) -> FAILED, the
+      reason naming the entry; no backend is called (some loop forever on such data);
     * optimal and ``residual(qp, u) <= PRIMAL_TOL``  -> OPTIMAL;
     * optimal but the residual is larger              -> FAILED (u kept for diagnosis);
     * infeasible and :func:`certify_infeasible` agrees -> INFEASIBLE, u None;
@@ -31,11 +33,26 @@ def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
         UnknownSolverError: unknown ``solver`` (the message lists the valid names).
         SolverNotInstalledError: the backend is not installed (the message has the pip hint).
     """
-    return verify(qp, solve_raw(qp, solver), solver)
+    fault = data_fault(qp)
+    if fault is not None:
+        return _bad_data(fault, solver, None)
+    return verify(qp, solve_raw(qp, solver), solver, checked=True)
 
 
-def verify(qp: QP, raw: RawResult, solver: str) -> QPSolution:
-    """Turn a backend's unverified claim about ``qp`` into a :class:`QPSolution` (rules above)."""
+def _bad_data(fault: str, solver: str, iterations: int | None) -> QPSolution:
+    reason = f"QP data not finite, nothing solved or trusted: {fault}"
+    return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, iterations)
+
+
+def verify(qp: QP, raw: RawResult, solver: str, checked: bool = False) -> QPSolution:
+    """Turn a backend's unverified claim about ``qp`` into a :class:`QPSolution` (rules above).
+
+    ``checked=True`` says :func:`data_fault` already passed (skips repeating it).
+    """
+    if not checked:
+        fault = data_fault(qp)
+        if fault is not None:
+            return _bad_data(fault, solver, raw.iterations)
     if raw.flag is RawFlag.OPTIMAL and raw.u is not None:
         res = residual(qp, raw.u)
         if res <= PRIMAL_TOL:

@@ -1,14 +1,30 @@
 """Independent checks of a backend's answer, and the least-violation fallback input.
 
-Every number here uses one measure of violation: general row i is scaled by
-``s_i = max(1, ||A_i||_inf)`` so that a row written in large units (a torque-level
-HOCBF row with entries ~1e3) is not judged more harshly than a unit row; box bounds are
-rows of the identity, so their scale is 1. With that measure:
+THE violation measure of the library (every residual in hocbf.qp uses it, and the
+fast path's compiled residual in :mod:`hocbf.qp.fast` repeats it symbolically):
 
-* :func:`residual` of a point u is its worst scaled violation;
+* general row i, ``a_i u >= c_i``, is scaled by ``s_i = max(||a_i||_inf, ROW_NORM_FLOOR)``
+  and its violation is ``(c_i - a_i u) / s_i``. For ``||a_i||_inf >= ROW_NORM_FLOOR``
+  that is the distance to the row's half-space measured in units of the row's own size:
+  it bounds the Euclidean distance from above (``||a||_inf <= ||a||_2``), so rows written
+  in tiny units (``1e-11 * b``) are enforced as strictly as unit rows, and rows in large
+  units (torque-level rows ~1e3) are not judged more harshly;
+* a zero row (``||a_i||_inf < ROW_NORM_FLOOR``) is the constant constraint ``0 >= c_i``
+  judged on the floor's scale: it passes iff ``c_i <= PRIMAL_TOL * ROW_NORM_FLOOR``;
+* box bounds are rows of the identity, so their scale is 1;
+* NaN anywhere (a NaN point, NaN data) makes the measure ``inf``, never 0.
+
+With that measure:
+
+* :func:`residual` of a point u is its worst violation;
 * :func:`least_violation` minimises that worst violation over the box (an LP);
 * a QP is *feasible within tolerance* iff the minimum is <= :data:`PRIMAL_TOL`, which
-  is exactly when :func:`certify_infeasible` is False.
+  is exactly when :func:`certify_infeasible` is False;
+* DAQP is handed rows divided by the same ``s_i`` (``backends.solve_daqp`` and
+  ``fast.PreparedQP``), so its own primal tolerance speaks the same measure.
+
+Data that are not finite (NaN/inf in H, q, A, c; a NaN bound, lower = +inf, upper =
+-inf, lower > upper) are caught by :func:`data_fault` before any backend runs.
 """
 
 from __future__ import annotations
@@ -21,7 +37,9 @@ from scipy.optimize import linprog
 
 from hocbf.errors import DimensionError, HocbfError
 from hocbf.qp.backends import RawFlag, solve_daqp
-from hocbf.qp.problem import QP
+
+# ROW_NORM_FLOOR and row_scales live in problem.py (backends need them) but belong here.
+from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPError, row_scales  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -40,17 +58,47 @@ class VerificationError(HocbfError, RuntimeError):
     """A certificate computation itself failed (an LP solver failure or a bug)."""
 
 
-def row_scales(A: np.ndarray) -> np.ndarray:
-    """(k,) scale ``max(1, ||A_i||_inf)`` of each general row of A (k, n)."""
-    if A.shape[0] == 0:
-        return np.ones(0)
-    return np.maximum(1.0, np.abs(A).max(axis=1))
+def data_fault(qp: QP) -> str | None:
+    """Why ``qp``'s data cannot be solved, naming the entry; None when they are fine.
+
+    Checks what the plain ``QP`` constructor does not: finiteness of H, q, A, c and a
+    well-formed box (no NaN, lower < +inf, upper > -inf, lower <= upper). One fused sum
+    and one box reduction decide the common case (about 5 us); only a suspicious QP is
+    scanned entry by entry (an overflowing but finite sum then passes).
+    """
+    with np.errstate(all="ignore"):
+        total = float(qp.H.sum()) + float(qp.q.sum()) + float(qp.A.sum()) + float(qp.c.sum())
+        # lower - upper is NaN for a NaN bound or an inf - inf pair, > 0 for an empty box
+        gap = float((qp.lower - qp.upper).max())
+    if math.isfinite(total) and gap <= 0.0:
+        return None
+    for name, arr in (("H", qp.H), ("q", qp.q), ("A", qp.A), ("c", qp.c)):
+        bad = np.argwhere(~np.isfinite(arr))
+        if bad.size:
+            where = tuple(bad[0].tolist())
+            what = qp.row_label(where[0]) if name in ("A", "c") else f"index {where}"
+            return f"{name}{list(where)} = {arr[where]} is not finite ({what})"
+    for j in range(qp.n):
+        lo, hi = float(qp.lower[j]), float(qp.upper[j])
+        if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf or lo > hi:
+            return (
+                f"box of u[{j}] is not an interval with lower < +inf, upper > -inf and "
+                f"lower <= upper: lower = {lo}, upper = {hi}"
+            )
+    return None
+
+
+def _require_finite(qp: QP) -> None:
+    fault = data_fault(qp)
+    if fault is not None:
+        raise QPError(f"QP data cannot be verified: {fault}")
 
 
 def residual(qp: QP, u: np.ndarray) -> float:
     """Worst violation of ``u`` (n,) over the scaled rows and the box; 0 if none.
 
-    Returns ``inf`` for a non-finite u, so NaN can never pass a ``<= tol`` test.
+    Returns ``inf`` for a non-finite u and whenever NaN data (a row, a bound) make any
+    violation NaN, so NaN can never pass a ``<= tol`` test.
     Hot path (called after every solve): the row scales are computed only when a row
     is actually violated, since scaling cannot turn a satisfied row into a violated one.
     """
@@ -59,12 +107,22 @@ def residual(qp: QP, u: np.ndarray) -> float:
     if not np.isfinite(u).all():
         return math.inf
     # One fused box expression: each numpy call costs ~1 us on arrays this small.
-    worst = max(0.0, float(np.maximum(qp.lower - u, u - qp.upper).max()))
+    worst = float(np.maximum(qp.lower - u, u - qp.upper).max())
     if qp.A.shape[0]:
         gap = qp.c - qp.A @ u
-        if gap.max() > 0.0:
-            worst = max(worst, float((gap / row_scales(qp.A)).max()))
-    return worst
+        top = float(gap.max())
+        if top > 0.0:
+            # c/s - (A/s) u with the fast path's operations and order (no BLAS, whose
+            # fused multiply-adds would round differently), so both agree to the bit
+            scale = row_scales(qp.A)
+            rows = ((qp.A / scale[:, None]) * u).sum(axis=1)
+            worst = max(worst, float((qp.c / scale - rows).max()))
+        elif top != top:  # NaN: a NaN row or right-hand side
+            return math.inf
+    # NaN fails every comparison: test "not <=" so a NaN bound gives inf, not 0.
+    if not worst <= math.inf:
+        return math.inf
+    return max(0.0, worst)
 
 
 def worst_row(qp: QP, u: np.ndarray) -> str:
@@ -144,6 +202,7 @@ def least_violation(qp: QP) -> tuple[np.ndarray, float]:
     n, k = qp.n, qp.k
     if np.any(qp.lower > qp.upper):
         raise VerificationError("the box is empty (lower > upper); nothing can be bounded")
+    _require_finite(qp)
     if k == 0:
         # Any point in the box violates nothing; take the one closest to 0.
         return np.clip(np.zeros(n), qp.lower, qp.upper), 0.0
@@ -170,14 +229,22 @@ def certify_infeasible(qp: QP) -> bool:
     in a finite box -> closed form (exact, by LP duality); more rows -> the HiGHS LP of
     :func:`least_violation`. Infeasible means the least worst scaled violation exceeds
     :data:`PRIMAL_TOL`.
+
+    Raises:
+        QPError: the data are not finite (:func:`data_fault`): nothing can be certified.
     """
     return min_worst_violation(qp) > PRIMAL_TOL
 
 
 def min_worst_violation(qp: QP) -> float:
-    """Least worst scaled row violation over the box (``inf`` if the box is empty)."""
+    """Least worst scaled row violation over the box (``inf`` if the box is empty).
+
+    Raises:
+        QPError: NaN/inf in H, q, A or c, or a NaN bound.
+    """
     if np.any(qp.lower > qp.upper):
         return math.inf
+    _require_finite(qp)
     closed = _closed_form_least_violation(qp)
     return least_violation(qp)[1] if closed is None else closed
 
@@ -199,6 +266,7 @@ def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
     """
     if np.any(qp.lower > qp.upper):
         raise VerificationError("the box is empty (lower > upper); nothing can be bounded")
+    _require_finite(qp)
     # With a closed-form optimum the LP point is needed only if the relaxed QP fails.
     s_lv = _closed_form_least_violation(qp)
     u_lv = None
