@@ -69,3 +69,17 @@ class StudyDatabaseError(HocbfError, ValueError):
 
 class BackendNotInstalledError(HocbfError, ImportError):
     """An optional execution backend (Ray) was requested but its package is not installed."""
+
+
+class ArgumentTypeError(HocbfError, TypeError):
+    """An argument has the wrong type: the message names it and the type expected."""
+
+
+class ClassKError(HocbfError, ValueError):
+    """A function given as an extended class-K function is not one (alpha(0) != 0, not
+    strictly increasing, not finite, or not usable on a CasADi symbol)."""
+
+
+class TrajectoryFileError(HocbfError, ValueError):
+    """A trajectory file cannot be read back: a missing or malformed member, a shape that
+    does not match the others, an unknown status, or more data than the load cap allows."""

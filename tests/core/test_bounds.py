@@ -52,3 +52,36 @@ def test_time_varying_wrong_length_later_raises():
 def test_bounds_error_is_a_value_error():
     with pytest.raises(ValueError):
         InputBounds([2.0], [1.0])
+
+
+@pytest.mark.parametrize(
+    "lower, upper, message",
+    [
+        ([np.inf], [np.inf], r"lower bound of input 0 is inf"),
+        ([-np.inf], [-np.inf], r"upper bound of input 0 is -inf"),
+        ([0.0, np.inf], [1.0, np.inf], r"lower bound of input 1 is inf"),
+        ([], [], r"at least one entry"),
+        (["a"], [1.0], r"lower bound must be a number"),
+        ([0.0], None, r"upper bound must be a number"),
+        ("0", "1", r"lower bound must be a number"),
+        ([0.0, np.nan], [1.0, 1.0], r"lower bound of input 1 is NaN"),
+    ],
+)
+def test_degenerate_and_non_numeric_bounds_name_the_entry(lower, upper, message):
+    with pytest.raises(BoundsError, match=message):
+        InputBounds(lower, upper)
+
+
+def test_half_infinite_bounds_are_accepted():
+    bounds = InputBounds([-np.inf, 0.0], [1.0, np.inf])
+    assert not bounds.is_finite
+
+
+def test_time_varying_function_returning_no_pair_raises_bounds_error():
+    with pytest.raises(BoundsError, match=r"fn\(0.0\) must return a pair"):
+        InputBounds.time_varying(lambda t: 1.0)
+
+
+def test_time_varying_derivative_must_be_callable():
+    with pytest.raises(BoundsError, match="derivative must be None or a callable"):
+        InputBounds.time_varying(lambda t: ([0.0], [1.0]), derivative=3.0)

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 from hocbf import ControlAffineSystem, DimensionError, EulerLagrangeSystem
+from hocbf.core.system import function_name
+from hocbf.errors import ArgumentTypeError
 
 
 def pendulum():
@@ -67,3 +69,54 @@ def test_euler_lagrange_from_energy_matches_explicit_mass_and_coriolis():
     # M qdd + C qd = u holds for the computed acceleration
     qdd = a.dynamics(x, u)[2:]
     np.testing.assert_allclose(a.mass(x[:2]) @ qdd + a.coriolis(x[:2], x[2:]) @ x[2:], u)
+
+
+def _drift(x):
+    return ca.vertcat(x[1], 0)
+
+
+def _input(x):
+    return ca.vertcat(0, 1)
+
+
+def test_names_with_spaces_and_symbols_simply_work():
+    system = ControlAffineSystem(_drift, _input, 2, 1, name="my system (v2) - α")
+    assert system.name == "my system (v2) - α"
+    np.testing.assert_allclose(system.dynamics([0.0, 1.0], [2.0]), [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    "name, suffix, expected",
+    [
+        ("my system", "fg", "my_system_fg"),
+        ("2link", "M", "f_2link_M"),
+        ("a-b", "x", "a_b_x"),
+        ("a__b ", "fg", "a_b_fg"),
+    ],
+)
+def test_function_name_is_a_valid_casadi_name(name, suffix, expected):
+    assert function_name(name, suffix) == expected
+    ca.Function(function_name(name, suffix), [ca.SX.sym("x")], [ca.SX(1.0)])
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"n_states": "2"}, DimensionError, r"n_states must be a positive integer, got '2'"),
+        ({"n_states": True}, DimensionError, r"n_states must be a positive integer, got True"),
+        ({"n_controls": 1.5}, DimensionError, r"n_controls must be a positive integer"),
+        ({"n_states": float("nan")}, DimensionError, r"n_states must be a positive integer"),
+        ({"name": 3}, ArgumentTypeError, r"name must be a string, got 3"),
+        ({"f": None}, ArgumentTypeError, r"f must be a callable"),
+        ({"g": 2.0}, ArgumentTypeError, r"g must be a callable"),
+        ({"f": lambda x: "drift"}, ArgumentTypeError, r"f\(x\) must return a CasADi SX"),
+    ],
+)
+def test_bad_arguments_raise_named_errors(kwargs, error, message):
+    args = {"f": _drift, "g": _input, "n_states": 2, "n_controls": 1, **kwargs}
+    with pytest.raises(error, match=message):
+        ControlAffineSystem(**args)
+
+
+def test_integral_float_dimensions_are_accepted():
+    assert ControlAffineSystem(_drift, _input, 2.0, 1).n_states == 2

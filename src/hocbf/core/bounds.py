@@ -12,24 +12,60 @@ from hocbf.errors import BoundsError
 BoundsFn = Callable[[float], tuple[Any, Any]]
 
 
+def _as_bound(value: Any, side: str, when: str) -> np.ndarray:
+    """``value`` as a 1-D float array, or BoundsError naming the side and the input."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise BoundsError(
+            f"{side} bound must be a number or a 1-D array of numbers{when}, got {value!r}"
+        )
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise BoundsError(
+            f"{side} bound must be a number or a 1-D array of numbers{when}, got {value!r}"
+        ) from err
+    return np.atleast_1d(arr)
+
+
 def _checked_pair(
     lower: Any, upper: Any, size: int | None, when: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.atleast_1d(np.asarray(lower, dtype=float))
-    hi = np.atleast_1d(np.asarray(upper, dtype=float))
+    lo = _as_bound(lower, "lower", when)
+    hi = _as_bound(upper, "upper", when)
     if lo.ndim != 1 or hi.ndim != 1 or lo.shape != hi.shape:
         raise BoundsError(
             f"lower and upper bounds must be 1-D of equal length{when}, "
             f"got shapes {np.shape(lower)} and {np.shape(upper)}"
         )
+    if lo.size == 0:
+        raise BoundsError(f"bounds must have at least one entry (one per input){when}, got none")
     if size is not None and lo.shape != (size,):
         raise BoundsError(f"bounds must have length {size}{when}, got {lo.shape[0]}")
-    if np.isnan(lo).any() or np.isnan(hi).any():
-        raise BoundsError(f"bounds contain NaN{when}: lower={lo}, upper={hi}")
+    for side, arr in (("lower", lo), ("upper", hi)):
+        nan = np.flatnonzero(np.isnan(arr))
+        if nan.size:
+            raise BoundsError(f"{side} bound of input {int(nan[0])} is NaN{when}: {side}={arr}")
+    # An interval [+inf, +inf] or [-inf, -inf] holds no real input.
+    for side, arr, bad in (("lower", lo, np.inf), ("upper", hi, -np.inf)):
+        hit = np.flatnonzero(arr == bad)
+        if hit.size:
+            raise BoundsError(
+                f"{side} bound of input {int(hit[0])} is {bad}{when}: an input must be able "
+                f"to take a finite value (lower < +inf, upper > -inf)"
+            )
     bad = np.flatnonzero(lo > hi)
     if bad.size:
         i = int(bad[0])
         raise BoundsError(f"lower bound exceeds upper bound{when} at input {i}: {lo[i]} > {hi[i]}")
+    return lo, hi
+
+
+def _pair(value: Any, what: str) -> tuple[Any, Any]:
+    """``value`` unpacked as (lower, upper), or BoundsError saying what was returned."""
+    try:
+        lo, hi = value
+    except (TypeError, ValueError) as err:
+        raise BoundsError(f"{what} must return a pair (lower, upper), got {value!r}") from err
     return lo, hi
 
 
@@ -40,8 +76,9 @@ class InputBounds:
     ``InputBounds.time_varying(fn)`` with ``fn(t) -> (lower, upper)``, t in seconds;
     optionally ``derivative(t) -> (dlower/dt, dupper/dt)``, which the feasibility
     constraint uses (without it, the bounds are treated as frozen over a step and
-    their rate as zero). Infinite entries are allowed; NaN, lower > upper and a wrong
-    length raise :class:`hocbf.errors.BoundsError`.
+    their rate as zero). Infinite entries are allowed (lower = -inf, upper = +inf); NaN,
+    lower = +inf, upper = -inf, lower > upper, no entries, non-numeric entries and a
+    wrong length raise :class:`hocbf.errors.BoundsError` naming the input.
     """
 
     def __init__(self, lower: Any, upper: Any) -> None:
@@ -57,7 +94,12 @@ class InputBounds:
         """Bounds given by ``fn(t) -> (lower, upper)``; checked at t = 0 and at every call."""
         if not callable(fn):
             raise BoundsError(f"time_varying expects a callable t -> (lower, upper), got {fn!r}")
-        lo, hi = fn(0.0)
+        if derivative is not None and not callable(derivative):
+            raise BoundsError(
+                f"derivative must be None or a callable t -> (dlower/dt, dupper/dt), "
+                f"got {derivative!r}"
+            )
+        lo, hi = _pair(fn(0.0), "fn(0.0)")
         self = cls(lo, hi)
         self._fn = fn
         self._derivative = derivative
@@ -80,14 +122,14 @@ class InputBounds:
         """(lower, upper) at time t [s], each shape (q,)."""
         if self._fn is None:
             return self._lower, self._upper
-        return _checked_pair(*self._fn(float(t)), self.size, f" at t={t}")
+        return _checked_pair(*_pair(self._fn(float(t)), f"fn({t})"), self.size, f" at t={t}")
 
     def rate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(dlower/dt, dupper/dt) at time t; zeros for constant bounds or no derivative."""
         if self._derivative is None:
             zero = np.zeros(self.size)
             return zero, zero
-        dlo, dhi = self._derivative(float(t))
+        dlo, dhi = _pair(self._derivative(float(t)), f"derivative({t})")
         dlo = np.asarray(dlo, dtype=float).reshape(-1)
         dhi = np.asarray(dhi, dtype=float).reshape(-1)
         if dlo.shape != (self.size,) or dhi.shape != (self.size,):

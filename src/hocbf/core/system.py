@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -9,7 +12,44 @@ import casadi as ca
 import numpy as np
 
 from hocbf.core.symbolic import as_vector, check_shape, to_sx
-from hocbf.errors import DimensionError
+from hocbf.errors import ArgumentTypeError, DimensionError
+
+
+def function_name(name: str, suffix: str) -> str:
+    """A valid CasADi Function name built from a user's label (any text) and a suffix.
+
+    CasADi accepts a letter followed by letters, digits and single underscores: every run
+    of other characters (underscores included) becomes one ``_``, and a name not starting
+    with a letter gets the prefix ``f_``. The user's label itself is kept unchanged
+    wherever it is shown (``system.name``, messages, metadata).
+    """
+    base = re.sub(r"[^A-Za-z0-9]+", "_", f"{name}_{suffix}").strip("_")
+    return base if base[:1].isalpha() else f"f_{base}"
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, (bool, np.bool_)):
+        raise DimensionError(f"{name} must be a positive integer, got {value!r} (bool)")
+    if not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise DimensionError(
+                f"{name} must be a positive integer, got {value!r} ({type(value).__name__})"
+            )
+    if value < 1:
+        raise DimensionError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _expression(fn: Callable[[ca.SX], Any], x: ca.SX, what: str) -> ca.SX:
+    try:
+        return to_sx(fn(x), what)
+    except TypeError as err:
+        raise ArgumentTypeError(
+            f"{what} must return a CasADi SX expression, numbers or a nested list of them "
+            f"(use casadi operations such as ca.sin on x): {err}"
+        ) from err
 
 
 class ControlAffineSystem:
@@ -22,7 +62,8 @@ class ControlAffineSystem:
             shape (n_states, n_controls).
         n_states: dimension n of the state x.
         n_controls: dimension q of the input u.
-        name: used in messages and file metadata.
+        name: any text, used in messages and file metadata (CasADi Function names are
+            derived from it by :func:`function_name`, so spaces and symbols are fine).
 
     Attributes:
         x: the ``SX`` symbol (n_states, 1) that every symbolic quantity is written in.
@@ -40,24 +81,28 @@ class ControlAffineSystem:
         n_controls: int,
         name: str = "system",
     ) -> None:
-        if int(n_states) != n_states or n_states < 1:
-            raise DimensionError(f"n_states must be a positive integer, got {n_states!r}")
-        if int(n_controls) != n_controls or n_controls < 1:
-            raise DimensionError(f"n_controls must be a positive integer, got {n_controls!r}")
-        self.n_states = int(n_states)
-        self.n_controls = int(n_controls)
+        for label, fn in (("f", f), ("g", g)):
+            if not callable(fn):
+                raise ArgumentTypeError(
+                    f"{label} must be a callable taking the SX state x, got {fn!r} "
+                    f"({type(fn).__name__})"
+                )
+        if not isinstance(name, str):
+            raise ArgumentTypeError(f"name must be a string, got {name!r} ({type(name).__name__})")
+        self.n_states = _positive_int(n_states, "n_states")
+        self.n_controls = _positive_int(n_controls, "n_controls")
         self.name = name
         self.x = ca.SX.sym("x", self.n_states)
-        self.f_expr = check_shape(to_sx(f(self.x), "f(x)"), (self.n_states, 1), "f(x)")
-        g_expr = to_sx(g(self.x), "g(x)")
+        self.f_expr = check_shape(_expression(f, self.x, "f(x)"), (self.n_states, 1), "f(x)")
+        g_expr = _expression(g, self.x, "g(x)")
         if self.n_controls == 1 and g_expr.shape == (1, self.n_states):
             g_expr = g_expr.T
         self.g_expr = check_shape(g_expr, (self.n_states, self.n_controls), "g(x)")
         u = ca.SX.sym("u", self.n_controls)
         self._dynamics = ca.Function(
-            f"{name}_dynamics", [self.x, u], [self.f_expr + ca.mtimes(self.g_expr, u)]
+            function_name(name, "dynamics"), [self.x, u], [self.f_expr + ca.mtimes(self.g_expr, u)]
         )
-        self._fg = ca.Function(f"{name}_fg", [self.x], [self.f_expr, self.g_expr])
+        self._fg = ca.Function(function_name(name, "fg"), [self.x], [self.f_expr, self.g_expr])
 
     # -- symbolic -----------------------------------------------------------------
     def lie_f(self, expr: ca.SX) -> ca.SX:
