@@ -9,14 +9,23 @@ else ``~/.cache/hocbf``), keyed by the SHA-256 of the generated C source, the co
 its flags, so a study that builds the same filter thousands of times compiles it once.
 Every compiled Function is checked against the virtual machine at a random point before
 use; a mismatch or a failed compile falls back to the virtual machine with a warning.
+
+Loading a library runs its code (constructors run inside ``dlopen``, before any check),
+so the cache is trusted only when no one else can write it: the folder is created 0700;
+a folder or library not owned by this user, writable by group or others, or a symlink,
+is never loaded. Then a warning (once per folder) says so, and the library is built in
+a fresh private folder for this process instead (removed at exit).
 """
 
 from __future__ import annotations
 
+import atexit
 import enum
+import functools
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import warnings
@@ -134,7 +143,7 @@ def find_compiler() -> str | None:
 
 
 def cache_dir() -> Path:
-    """Folder of compiled libraries (created on demand)."""
+    """Folder of compiled libraries (created on demand, mode 0700; see :func:`unsafe_reason`)."""
     explicit = os.environ.get("HOCBF_CACHE_DIR")
     if explicit:
         return Path(explicit)
@@ -162,32 +171,106 @@ def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
     return native
 
 
-def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:
+def unsafe_reason(path: Path) -> str | None:
+    """Why ``path`` (a cache folder or library) must not be trusted; None if it may be.
+
+    Untrusted: a symlink, not owned by the current user, or writable by group or others
+    (any of them could plant code that ``dlopen`` runs). Where the platform has no user
+    ids (Windows) only the symlink test applies.
+    """
+    info = os.lstat(path)
+    if stat.S_ISLNK(info.st_mode):
+        return f"{path} is a symlink"
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        return f"{path} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"{path} is writable by group or others (mode {stat.S_IMODE(info.st_mode):o})"
+    return None
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(key: str, message: str) -> None:
+    if key not in _WARNED:
+        _WARNED.add(key)
+        warnings.warn(message, RuntimeWarning, stacklevel=4)
+
+
+@functools.cache
+def _private_dir() -> Path:
+    """A fresh 0700 folder for this process's libraries when the cache is not trusted."""
+    path = Path(tempfile.mkdtemp(prefix="hocbf-private-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
+
+
+def _trusted_folder() -> Path:
+    """The cache folder if it is (or can be made) private, else this process's own."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        reason = unsafe_reason(folder)
+    except OSError as err:
+        reason = f"{folder} cannot be created ({err})"
+    if reason is None:
+        return folder
+    _warn_once(
+        str(folder),
+        f"not using the compiled-code cache: {reason}; building in a private folder for "
+        f"this process instead (make the cache folder yours with mode 0700, or set "
+        f"HOCBF_CACHE_DIR)",
+    )
+    return _private_dir()
+
+
+def library_path(function: ca.Function, compiler: str) -> tuple[Path, str]:
+    """(path under :func:`cache_dir`, C source) of ``function``'s compiled library."""
     renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
     generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
     generator.add(renamed)
     source = generator.dump()
     digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
-    folder = cache_dir()
-    library = folder / f"{_SYMBOL}_{digest[:32]}.so"
-    if not library.exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        # Build in a private folder and rename into place: concurrent builders never see
-        # a half-written library, and the last rename wins with identical content.
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file = Path(tmp) / f"{_SYMBOL}.c"
-            c_file.write_text(source)
-            out = Path(tmp) / library.name
-            run = subprocess.run(
-                [compiler, *FLAGS, str(c_file), "-o", str(out), "-lm"],
-                capture_output=True,
-                text=True,
-                timeout=600,
+    return cache_dir() / f"{_SYMBOL}_{digest[:32]}.so", source
+
+
+def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:
+    cached, source = library_path(function, compiler)
+    folder = _trusted_folder()
+    library = folder / cached.name
+    if os.path.lexists(library):
+        reason = unsafe_reason(library)
+        if reason is not None:
+            _warn_once(
+                str(library),
+                f"not loading the cached library: {reason}; building a fresh one in a "
+                f"private folder for this process",
             )
-            if run.returncode != 0:
-                raise CompileError(f"{compiler} failed: {run.stderr.strip()[:500]}")
-            os.replace(out, library)
+            library = _private_dir() / cached.name
+    if not library.exists():
+        _build(source, compiler, library)
     return ca.external(_SYMBOL, str(library))
+
+
+def _build(source: str, compiler: str, library: Path) -> None:
+    """Compile ``source`` into ``library`` (its folder is private to this user)."""
+    # Build in a private folder and rename into place: concurrent builders never see
+    # a half-written library, and the last rename wins with identical content.
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        c_file = Path(tmp) / f"{_SYMBOL}.c"
+        c_file.write_text(source)
+        out = Path(tmp) / library.name
+        run = subprocess.run(
+            [compiler, *FLAGS, str(c_file), "-o", str(out), "-lm"],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        if run.returncode != 0:
+            raise CompileError(f"{compiler} failed: {run.stderr.strip()[:500]}")
+        # whatever the umask, no one else may write it (else the next load refuses it)
+        os.chmod(out, 0o700)
+        os.replace(out, library)
 
 
 def _check_against_vm(function: ca.Function, native: ca.Function) -> None:
