@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from hocbf.qp import QPStatus
+from hocbf.sim import trajectory_file
 
 
 @dataclass(frozen=True)
@@ -52,32 +52,47 @@ class Trajectory:
         """Number of steps whose filter reported ``status``."""
         return int(sum(s is status for s in self.status))
 
-    def save(self, path: str | Path) -> Path:
-        """Write to ``path`` (``.npz`` appended if missing); returns the path written."""
+    def save(self, path: str | Path, max_bytes: int = trajectory_file.MAX_LOAD_BYTES) -> Path:
+        """Write to ``path`` (``.npz`` appended if missing); returns the path written.
+
+        The format is :mod:`hocbf.sim.trajectory_file`'s. Refuses (TrajectoryFileError,
+        nothing written) whatever :meth:`load` would refuse: inconsistent shapes, info
+        arrays that are neither numbers, bools, str nor enum members of a known enum
+        (QPStatus members are stored by name and restored), more than ``max_bytes``.
+        """
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz")
-        arrays = {"t": self.t, "x": self.x, "u": self.u, "u_nom": self.u_nom}
-        arrays["status"] = np.array([s.name for s in self.status], dtype=str)
-        for key, value in self.info.items():
-            arrays[f"info/{key}"] = value
-        arrays["metadata_json"] = np.array(json.dumps(self.metadata, default=_jsonable))
-        np.savez_compressed(path, **arrays)
-        return path
+        fields = {
+            "t": self.t,
+            "x": self.x,
+            "u": self.u,
+            "u_nom": self.u_nom,
+            "status": self.status,
+            "info": self.info,
+            "metadata": self.metadata,
+        }
+        return trajectory_file.write(fields, path, max_bytes)
 
     @classmethod
-    def load(cls, path: str | Path) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            info = {k[len("info/") :]: data[k] for k in data.files if k.startswith("info/")}
-            status = np.array([QPStatus[s] for s in data["status"]], dtype=object)
-            metadata = json.loads(str(data["metadata_json"]))
-            return cls(data["t"], data["x"], data["u"], data["u_nom"], status, info, metadata)
+    def load(cls, path: str | Path, max_bytes: int = trajectory_file.MAX_LOAD_BYTES) -> Trajectory:
+        """Read a file written by :meth:`save`, checking it first.
 
+        Every member's header is read before any data, and the load refuses a file
+        whose arrays would take more than ``max_bytes`` (default 1 GiB).
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return repr(value)
+        Raises:
+            TrajectoryFileError: a missing, unexpected or malformed member, shapes that
+                do not fit together (x must have one row per sample of t, ...), an
+                unknown status name, or more than ``max_bytes`` of arrays.
+        """
+        fields = trajectory_file.read(Path(path), max_bytes)
+        return cls(
+            fields["t"],
+            fields["x"],
+            fields["u"],
+            fields["u_nom"],
+            fields["status"],
+            fields["info"],
+            fields["metadata"],
+        )
