@@ -83,3 +83,8 @@ class ClassKError(HocbfError, ValueError):
 class TrajectoryFileError(HocbfError, ValueError):
     """A trajectory file cannot be read back: a missing or malformed member, a shape that
     does not match the others, an unknown status, or more data than the load cap allows."""
+
+
+class SettingError(HocbfError, ValueError):
+    """A setting has the right type but is out of range (NaN, negative, zero where > 0 is
+    required): the message names it and the range expected."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import datetime
 import functools
+import math
+import numbers
 import platform
 import time
 from collections.abc import Callable
@@ -16,9 +18,10 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction
 from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
-from hocbf.errors import InfeasibleQPError, SimulationError
+from hocbf.errors import ArgumentTypeError, InfeasibleQPError, SettingError, SimulationError
 from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.qp import QPStatus
+from hocbf.sim.info_table import InfoTable
 from hocbf.sim.trajectory import Trajectory
 
 
@@ -85,17 +88,35 @@ def simulate(
             infeasible QP.
         progress: optional callback (step, n_steps), called every 1 % of the run.
 
-    The returned trajectory's ``info`` holds the filter's per-step diagnostics and
-    ``"solve_s"``, the wall time of each ``safety_filter.solve`` call [s] (NaN unfiltered).
+    The returned trajectory's ``info`` holds the filter's per-step diagnostics (one
+    preallocated column per key, see :mod:`hocbf.sim.info_table`) and ``"solve_s"``, the
+    wall time of each ``safety_filter.solve`` call [s] (NaN unfiltered).
 
     Raises:
         SimulationError: the state or an input became NaN/inf (the step is named).
     """
     policy = OnInfeasible.parse(on_infeasible)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
-    if not (np.isfinite(duration) and duration >= dt):
-        raise ValueError(f"duration must be finite and >= dt={dt} [s], got {duration!r}")
+    dt = _real(dt, "dt")
+    if not (math.isfinite(dt) and dt > 0):
+        raise SettingError(f"dt must be a finite number > 0 [s], got {dt!r}")
+    duration = _real(duration, "duration")
+    if not (math.isfinite(duration) and duration >= dt):
+        raise SettingError(f"duration must be finite and >= dt={dt} [s], got {duration!r}")
+    if not isinstance(system, ControlAffineSystem):
+        raise ArgumentTypeError(
+            f"system must be a hocbf.ControlAffineSystem, got {type(system).__name__}"
+        )
+    if not (callable(controller) or isinstance(controller, StatefulController)):
+        raise ArgumentTypeError(
+            f"controller must be a callable (t, x) -> u_nom or a StatefulController, "
+            f"got {controller!r}"
+        )
+    if safety_filter is not None and not callable(getattr(safety_filter, "solve", None)):
+        raise ArgumentTypeError(
+            f"safety_filter must be None or have solve(t, x, u_nom), got {safety_filter!r}"
+        )
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError(f"progress must be None or a callable, got {progress!r}")
     n_steps = int(round(duration / dt))
     n, q = system.n_states, system.n_controls
     x = as_vector(x0, n, "x0").copy()
@@ -114,7 +135,9 @@ def simulate(
     u_noms = np.empty((n_steps, q))
     statuses = np.empty(n_steps, dtype=object)
     solve_s = np.full(n_steps, np.nan)  # wall time of each filter call [s]
-    infos: list[dict[str, Any]] = []
+    # diagnostics go straight into typed columns: a list of per-step dicts would cost
+    # about a kilobyte a step and peak at 2.5x the final arrays
+    infos = InfoTable(n_steps)
     xs[0] = x
     every = max(1, n_steps // 100)
     wall = time.perf_counter()
@@ -144,16 +167,25 @@ def simulate(
                 f"state became non-finite at step {k} (t={t + dt:.6g} s): x={x}, u={u}"
             )
         xs[k + 1], us[k], u_noms[k], statuses[k] = x, u, u_nom, result.status
-        infos.append(result.info)
+        infos.put(k, result.info)
         if progress is not None and (k % every == 0 or k == n_steps - 1):
             progress(k + 1, n_steps)
     wall = time.perf_counter() - wall
 
     meta = run_metadata(system, safety_filter, controller, x0=xs[0], dt=dt, duration=duration)
     meta["wall_s"] = wall
-    info = stack_info(infos)
+    info = infos.finish()
     info["solve_s"] = solve_s
     return Trajectory(t_grid, xs, us, u_noms, statuses, info, meta)
+
+
+def _real(value: Any, name: str) -> float:
+    """``value`` as a float, or ArgumentTypeError naming the argument (str, None, bool)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ArgumentTypeError(
+            f"{name} must be a real number [s], got {value!r} ({type(value).__name__})"
+        )
+    return float(value)
 
 
 def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarray:
@@ -164,24 +196,12 @@ def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarra
 
 
 def stack_info(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """Per-step dicts -> dict of arrays; keys missing at some step are filled with NaN."""
-    keys: dict[str, None] = {}
-    for info in infos:
-        keys.update(dict.fromkeys(info))
-    out: dict[str, np.ndarray] = {}
-    for key in keys:
-        values = [info.get(key) for info in infos]
-        sample = next(v for v in values if v is not None)
-        if isinstance(sample, str):
-            out[key] = np.array(["" if v is None else v for v in values], dtype=str)
-            continue
-        if isinstance(sample, (bool, np.bool_)):
-            out[key] = np.array([bool(v) for v in values], dtype=bool)
-            continue
-        shape = np.shape(sample)
-        filler = np.full(shape, np.nan)
-        out[key] = np.array([filler if v is None else np.asarray(v, dtype=float) for v in values])
-    return out
+    """Per-step dicts -> dict of arrays; keys missing at some steps are filled with NaN,
+    "" or False (None for enum columns), as :class:`~hocbf.sim.info_table.InfoTable` does."""
+    table = InfoTable(len(infos))
+    for k, info in enumerate(infos):
+        table.put(k, info)
+    return table.finish()
 
 
 def package_versions() -> dict[str, str]:

@@ -1,0 +1,94 @@
+"""Per-step diagnostics of a run in preallocated typed columns, one per info key.
+
+A closed loop of N steps produces one info dict per step (``FilterResult.info``). Kept
+as a list of dicts they cost about a kilobyte per step; :class:`InfoTable` writes each
+value straight into a column of N rows allocated when its key first appears, so the
+memory is that of the final arrays.
+
+Column kinds, fixed by a key's first value (absent steps get the filler):
+
+====================  ===========================  ==========
+first value           column                       filler
+====================  ===========================  ==========
+str                   str (object while filling)   ``""``
+bool                  bool                         ``False``
+enum member           object (the members)         ``None``
+number or array       float64, shape (N, *shape)   NaN
+====================  ===========================  ==========
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import Any
+
+import numpy as np
+
+from hocbf.errors import SimulationError
+
+_STR, _BOOL, _ENUM, _FLOAT = "str", "bool", "enum", "float"
+
+
+class InfoTable:
+    """Typed columns of ``n_steps`` rows, filled one step at a time (in any order).
+
+    Args:
+        n_steps: number of rows N.
+    """
+
+    def __init__(self, n_steps: int) -> None:
+        self.n = int(n_steps)
+        self._cols: dict[str, np.ndarray] = {}
+        self._kind: dict[str, str] = {}
+
+    def _column(self, key: str, sample: Any) -> np.ndarray:
+        if isinstance(sample, str):
+            kind, col = _STR, np.full(self.n, "", dtype=object)
+        elif isinstance(sample, (bool, np.bool_)):
+            kind, col = _BOOL, np.zeros(self.n, dtype=bool)
+        elif isinstance(sample, enum.Enum):
+            kind, col = _ENUM, np.full(self.n, None, dtype=object)
+        else:
+            kind, col = _FLOAT, np.full((self.n, *np.shape(sample)), np.nan)
+        self._cols[key], self._kind[key] = col, kind
+        return col
+
+    def put(self, k: int, info: dict[str, Any]) -> None:
+        """Write step ``k``'s values; None values count as absent.
+
+        Raises:
+            SimulationError: a value does not fit its column (another type, or an array
+                of another shape than the key's first value); the key and step are named.
+        """
+        for key, value in info.items():
+            if value is None:
+                continue
+            col = self._cols.get(key)
+            if col is None:
+                col = self._column(key, value)
+            kind = self._kind[key]
+            try:
+                if kind is _BOOL:
+                    col[k] = bool(value)
+                elif kind is _STR:
+                    if not isinstance(value, str):
+                        raise TypeError(f"expected str, got {type(value).__name__}")
+                    col[k] = value
+                elif kind is _ENUM:
+                    if not isinstance(value, enum.Enum):
+                        raise TypeError(f"expected an enum member, got {type(value).__name__}")
+                    col[k] = value
+                else:
+                    col[k] = value
+            except (TypeError, ValueError) as err:
+                raise SimulationError(
+                    f"info[{key!r}] at step {k} does not match the key's first value "
+                    f"({kind}, row shape {col.shape[1:]}): got {value!r} ({err})"
+                ) from err
+
+    def finish(self) -> dict[str, np.ndarray]:
+        """key -> array of N rows (str columns as a NumPy str array), in first-seen order."""
+        out = {}
+        for key, col in self._cols.items():
+            out[key] = col.astype(str) if self._kind[key] is _STR else col
+        return out
