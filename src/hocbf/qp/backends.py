@@ -13,7 +13,9 @@ Backends and their formats:
   are no longer called infeasible. Takes +-inf directly (tested against quadprog
   on random problems with infinite bounds: same points and flags as with +-1e30).
 * ``quadprog`` (GPL, optional): ``min 1/2 u'Gu - a'u  s.t.  C' u >= b``; signals
-  infeasibility only through a ValueError message.
+  infeasibility only through a ValueError message. Its loop has no iteration limit and
+  never ends on some data, so it is called only when :func:`quadprog_precondition`
+  passes, on scaled data.
 * ``osqp`` (optional): ``l <= [A; I] u <= u_``, ADMM, so first-order accuracy; run
   with eps_abs = eps_rel = 1e-9 and polishing.
 * ``clarabel`` (optional): ``A u + s = b, s >= 0`` (interior point).
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import enum
 import importlib
+import math
 import sys
 from collections.abc import Callable
 from types import ModuleType
@@ -33,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hocbf.errors import HocbfError, SolverNotInstalledError
-from hocbf.qp.problem import QP, row_scales
+from hocbf.qp.problem import QP, ROW_NORM_FLOOR, row_scales
 
 
 class UnknownSolverError(HocbfError, ValueError):
@@ -175,23 +178,82 @@ def daqp_result(x: np.ndarray | None, exitflag: int, iterations: int | None) -> 
 
 # quadprog's only infeasibility signal; compared for equality, not by substring.
 _QUADPROG_INFEASIBLE = "constraints are inconsistent, no solution"
+QUADPROG_MAX_COND = 1e15
+"""quadprog is not called when cond(H) exceeds this: its answers would be round-off."""
+QUADPROG_MAX_MAGNITUDE = 1e100
+"""quadprog is not called when, after the scaling below, an entry of q, c or a finite
+bound exceeds this in magnitude: its Goldfarb-Idnani loop squares such numbers, gets
+inf/NaN step lengths and then never terminates (found by benchmarks/fuzz.py: H = 1e-300,
+q = 0.19 loops forever; there is no iteration limit and Ctrl-C cannot stop it)."""
+
+
+def quadprog_precondition(qp: QP) -> str | None:
+    """Why quadprog must not be called on ``qp`` (it might not return); None if it may.
+
+    Checked on the problem as the adapter hands it over (H and q divided by max |H|,
+    rows divided by their scales): finite data, cond(H) <= QUADPROG_MAX_COND, and
+    every entry of q, c and the finite bounds within QUADPROG_MAX_MAGNITUDE.
+    """
+    H, q, A, c = _quadprog_scaled(qp)
+    data = (H, q, A, c, qp.lower[np.isfinite(qp.lower)], qp.upper[np.isfinite(qp.upper)])
+    if (
+        not all(np.isfinite(a).all() for a in data[:4])
+        or np.isnan(qp.lower).any()
+        or np.isnan(qp.upper).any()
+    ):
+        return "data not finite"
+    eig = np.linalg.eigvalsh(H)
+    if eig[0] <= 0 or eig[-1] > QUADPROG_MAX_COND * eig[0]:
+        with np.errstate(over="ignore"):
+            cond = math.inf if eig[0] <= 0 else eig[-1] / eig[0]
+        return f"cond(H) = {cond:.3e} > {QUADPROG_MAX_COND:g} (or H not positive definite)"
+    for name, arr in zip(("q", "c", "lower", "upper"), data[1:2] + data[3:], strict=True):
+        if arr.size and np.abs(arr).max() > QUADPROG_MAX_MAGNITUDE:
+            return (
+                f"|{name}| = {np.abs(arr).max():.3e} > {QUADPROG_MAX_MAGNITUDE:g} after scaling "
+                f"H to unit size (quadprog may loop forever on such data)"
+            )
+    return None
+
+
+def _quadprog_scaled(qp: QP) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """H, q divided by max |H| (same minimiser), rows and c divided by their scales."""
+    with np.errstate(all="ignore"):
+        size = float(np.abs(qp.H).max())
+        size = size if size > 0 and math.isfinite(size) else 1.0
+        scale = row_scales(qp.A)
+        return qp.H / size, qp.q / size, qp.A / scale[:, None], qp.c / scale
 
 
 def solve_quadprog(qp: QP) -> RawResult:
-    """quadprog adapter: ``min 1/2 u'Gu - a'u  s.t.  C' u >= b`` (Goldfarb-Idnani)."""
+    """quadprog adapter: ``min 1/2 u'Gu - a'u  s.t.  C' u >= b`` (Goldfarb-Idnani).
+
+    Guarded so that it always returns: :func:`quadprog_precondition` must pass (else
+    an ERROR result naming the reason), the objective is divided by max |H| and the rows
+    by their scales, and zero rows are not passed (``0 >= c_i`` is decided here: with
+    ``c_i > 0`` the claim is INFEASIBLE, which :func:`hocbf.qp.solve_qp` certifies).
+    """
     quadprog = _load("quadprog")
+    reason = quadprog_precondition(qp)
+    if reason is not None:
+        return RawResult(None, RawFlag.ERROR, None, f"quadprog not called: {reason}")
+    H, q, A, c = _quadprog_scaled(qp)
+    zero = np.abs(qp.A).max(axis=1) < ROW_NORM_FLOOR if qp.k else np.zeros(0, dtype=bool)
+    if np.any(c[zero] > 0):
+        return RawResult(None, RawFlag.INFEASIBLE, None, "quadprog: a zero row needs 0 >= c > 0")
+    A, c = A[~zero], c[~zero]
     eye = np.eye(qp.n)
     has_lower = np.isfinite(qp.lower)
     has_upper = np.isfinite(qp.upper)
     # Infinite box sides are dropped: quadprog has no notion of an absent bound.
-    C = np.vstack((qp.A, eye[has_lower], -eye[has_upper])).T
-    b = np.concatenate((qp.c, qp.lower[has_lower], -qp.upper[has_upper]))
+    C = np.vstack((A, eye[has_lower], -eye[has_upper])).T
+    b = np.concatenate((c, qp.lower[has_lower], -qp.upper[has_upper]))
     try:
         if b.size:
-            x, _, _, iters, _, _ = quadprog.solve_qp(qp.H, -qp.q, C, b, 0)
+            x, _, _, iters, _, _ = quadprog.solve_qp(H, -q, C, b, 0)
         else:
             # quadprog indexes C[0] even when C has zero columns, so call it without C.
-            x, _, _, iters, _, _ = quadprog.solve_qp(qp.H, -qp.q)
+            x, _, _, iters, _, _ = quadprog.solve_qp(H, -q)
     except ValueError as err:
         flag = RawFlag.INFEASIBLE if str(err) == _QUADPROG_INFEASIBLE else RawFlag.ERROR
         return RawResult(None, flag, None, f"quadprog: {err}")
