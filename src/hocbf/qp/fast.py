@@ -176,11 +176,12 @@ def _residual_function(n: int, k: int) -> ca.Function:
     faults], and u clipped to the box.
 
     residual: the measure of qp.verify, the rows being already divided by their scales.
-    data sum: of u, the scaled A and c, H and f; finite iff every entry is (a NaN/inf in
-        a row survives its scaling; an overflow only sends the step to the general check).
-    box faults: coordinates whose bounds are not ``lower <= upper`` with lower < +inf and
-        upper > -inf (a comparison with NaN is false, so a NaN bound is a fault). The
-        fmax chain of the residual drops NaN, so these two outputs guard it.
+    data sum: of u, the rows' gaps ``c_i - a_i u``, H and f; finite iff all of them are,
+        and a NaN/inf entry of a row or of c makes its gap NaN/inf (an overflow only sends
+        the step to the general check, which names the entry or clears it).
+    box faults: coordinates where ``lower <= upper`` fails, which a NaN bound does (any
+        comparison with NaN is false); lower = +inf or upper = -inf make the residual inf.
+        The fmax chain of the residual drops NaN, so these two outputs guard it.
     """
     u = ca.SX.sym("u", n)
     a_flat = ca.SX.sym("A", n * k)
@@ -189,17 +190,19 @@ def _residual_function(n: int, k: int) -> ca.Function:
     h_flat = ca.SX.sym("H", n * n)
     f = ca.SX.sym("f", n)
     worst = ca.SX(0.0)
-    faults = ca.SX(0.0)
+    ordered = ca.SX(0.0)
     for j in range(n):
         worst = ca.fmax(worst, ca.fmax(lo[j] - u[j], u[j] - hi[j]))
-        faults += 1 - (lo[j] <= hi[j]) * (lo[j] < ca.inf) * (hi[j] > -ca.inf)
+        ordered += lo[j] <= hi[j]
+    total = ca.sum1(u) + ca.sum1(h_flat) + ca.sum1(f)
     for i in range(k):
         row = a_flat[i * n : (i + 1) * n]
-        worst = ca.fmax(worst, lo[n + i] - ca.dot(row, u))
-    total = ca.sum1(u) + ca.sum1(a_flat) + ca.sum1(lo[n:]) + ca.sum1(h_flat) + ca.sum1(f)
+        gap = lo[n + i] - ca.dot(row, u)
+        worst = ca.fmax(worst, gap)
+        total += gap
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
     return ca.Function(
         "qp_residual",
         [u, a_flat, lo, hi, h_flat, f],
-        [ca.densify(ca.vertcat(worst, total, faults)), ca.densify(clipped)],
+        [ca.densify(ca.vertcat(worst, total, n - ordered)), ca.densify(clipped)],
     )
