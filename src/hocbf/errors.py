@@ -77,3 +77,22 @@ class NonFiniteInputError(HocbfError, ValueError):
 
 class ReadOnlySettingError(HocbfError, AttributeError):
     """A filter setting that is fixed at construction was assigned to (build a new filter)."""
+
+
+class ArgumentTypeError(HocbfError, TypeError):
+    """An argument has the wrong type: the message names it and the type expected."""
+
+
+class ClassKError(HocbfError, ValueError):
+    """A function given as an extended class-K function is not one (alpha(0) != 0, not
+    strictly increasing, not finite, or not usable on a CasADi symbol)."""
+
+
+class TrajectoryFileError(HocbfError, ValueError):
+    """A trajectory file cannot be read back: a missing or malformed member, a shape that
+    does not match the others, an unknown status, or more data than the load cap allows."""
+
+
+class SettingError(HocbfError, ValueError):
+    """A setting has the right type but is out of range (NaN, negative, zero where > 0 is
+    required): the message names it and the range expected."""

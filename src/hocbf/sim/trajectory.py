@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ import numpy as np
 
 from hocbf.errors import DimensionError
 from hocbf.qp import QPStatus
+from hocbf.sim import trajectory_file
 
 # info keys that measure the machine, not the run (wall times): equals() skips them
 TIMING_INFO_KEYS = ("solve_s",)
@@ -121,37 +121,50 @@ class Trajectory:
             return NotImplemented
         return self.equals(other)
 
-    def save(self, path: str | Path) -> Path:
-        """Write to ``path`` (``.npz`` appended if missing); returns the path written."""
+    def save(self, path: str | Path, max_bytes: int = trajectory_file.MAX_LOAD_BYTES) -> Path:
+        """Write to ``path`` (``.npz`` appended if missing); returns the path written.
+
+        The format is :mod:`hocbf.sim.trajectory_file`'s. Refuses (TrajectoryFileError,
+        nothing written) whatever :meth:`load` would refuse: inconsistent shapes, info
+        arrays that are neither numbers, bools, str nor enum members of a known enum
+        (QPStatus members are stored by name and restored), more than ``max_bytes``.
+        """
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz")
-        arrays = {"t": self.t, "x": self.x, "u": self.u, "u_nom": self.u_nom}
-        arrays["status"] = np.array([s.name for s in self.status], dtype=str)
-        status_keys = []
-        for key, value in self.info.items():
-            if value.dtype == object and value.size and isinstance(value.flat[0], QPStatus):
-                status_keys.append(key)  # e.g. qp_status: stored by member name
-                value = np.array([s.name for s in value.flat], dtype=str).reshape(value.shape)
-            arrays[f"info/{key}"] = value
-        meta = {**self.metadata, "_status_info_keys": status_keys}
-        arrays["metadata_json"] = np.array(json.dumps(meta, default=_jsonable))
-        np.savez_compressed(path, **arrays)
-        return path
+        fields = {
+            "t": self.t,
+            "x": self.x,
+            "u": self.u,
+            "u_nom": self.u_nom,
+            "status": self.status,
+            "info": self.info,
+            "metadata": self.metadata,
+        }
+        return trajectory_file.write(fields, path, max_bytes)
 
     @classmethod
-    def load(cls, path: str | Path) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            info = {k[len("info/") :]: data[k] for k in data.files if k.startswith("info/")}
-            status = np.array([QPStatus[s] for s in data["status"]], dtype=object)
-            metadata = json.loads(str(data["metadata_json"]))
-            for key in metadata.pop("_status_info_keys", []):
-                names = info[key]
-                info[key] = np.array([QPStatus[s] for s in names.flat], dtype=object).reshape(
-                    names.shape
-                )
-            return cls(data["t"], data["x"], data["u"], data["u_nom"], status, info, metadata)
+    def load(cls, path: str | Path, max_bytes: int = trajectory_file.MAX_LOAD_BYTES) -> Trajectory:
+        """Read a file written by :meth:`save`, checking it first.
+
+        Every member's header is read before any data, and the load refuses a file
+        whose arrays would take more than ``max_bytes`` (default 1 GiB).
+
+        Raises:
+            TrajectoryFileError: a missing, unexpected or malformed member, shapes that
+                do not fit together (x must have one row per sample of t, ...), an
+                unknown status name, or more than ``max_bytes`` of arrays.
+        """
+        fields = trajectory_file.read(Path(path), max_bytes)
+        return cls(
+            fields["t"],
+            fields["x"],
+            fields["u"],
+            fields["u_nom"],
+            fields["status"],
+            fields["info"],
+            fields["metadata"],
+        )
 
 
 def _value_function(barrier: Any) -> tuple[ca.Function, int]:
