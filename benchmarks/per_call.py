@@ -15,6 +15,7 @@ import numpy as np
 
 import hocbf
 from hocbf.filters.driver import interpret
+from hocbf.filters.result import FilterResult
 from hocbf.models import PlanarArm3, disc_obstacle, double_integrator
 from hocbf.qp import solve_qp
 
@@ -32,8 +33,9 @@ def general(flt):
     """The filter's step without the compiled path."""
 
     def step(t, x, u):
-        return interpret(flt.build_qp(t, x, u), solve_qp(flt.build_qp(t, x, u), "daqp"),
-                         flt.on_infeasible, {})
+        qp = flt.build_qp(t, x, u)
+        z, status = interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
+        return FilterResult(z[: len(u)], status, {})
 
     return step
 

@@ -155,6 +155,7 @@ def test_diagnostics_memory_per_step_is_that_of_the_final_arrays():
     # per-step growth, so fixed costs (imports, Functions) cancel: a list of per-step
     # dicts added about 550 B a step on top of ~110 B of final arrays; the columns add
     # only the str objects of the "note" column (~55 B)
+    _peak_and_final(100)  # warm-up: lazily built Functions and caches are fixed costs
     (p1, f1), (p2, f2) = _peak_and_final(1000), _peak_and_final(3000)
     assert p2 - p1 < 2 * (f2 - f1), (p2 - p1, f2 - f1)
 

@@ -19,6 +19,7 @@ from hocbf.bench.problems import Problem
 from hocbf.filters.driver import interpret
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 from hocbf.filters.hocbf_filter import HOCBFFilter
+from hocbf.filters.result import FilterResult
 from hocbf.filters.type2_filter import Type2Filter
 from hocbf.qp import solve_qp
 
@@ -94,7 +95,7 @@ def general_plain(p: Problem) -> Step:
 
     def run(t: float, x: np.ndarray, u_nom: np.ndarray):
         qp = flt.build_qp(t, x, u_nom)
-        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
+        return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
 
     return run
 
@@ -104,7 +105,7 @@ def general_feasibility(p: Problem) -> Step:
 
     def run(t: float, x: np.ndarray, u_nom: np.ndarray):
         qp = flt.build_qp(t, x, u_nom)
-        return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
+        return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
 
     return run
 

@@ -22,6 +22,7 @@ from hocbf.core.class_k import Linear
 from hocbf.filters.driver import interpret
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 from hocbf.filters.hocbf_filter import HOCBFFilter
+from hocbf.filters.result import FilterResult
 from hocbf.models import disc_obstacle, double_integrator
 from hocbf.qp import solve_qp
 
@@ -188,7 +189,7 @@ def scaling_rows(counts: tuple[int, ...], n_samples: int) -> list[dict[str, Any]
 
         def general(t, x, u, flt=flt):
             qp = flt.build_qp(t, x, u)
-            return interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {})
+            return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
 
         slow, _ = time_calls(general, args[: max(20, n_samples // 10)])
         rows.append(

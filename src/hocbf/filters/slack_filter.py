@@ -15,16 +15,17 @@ from hocbf.filters.base import SafetyFilter, checked_barriers, nonnegative, posi
 from hocbf.filters.result import OnInfeasible
 from hocbf.filters.step import QPBuilder
 from hocbf.qp import PRIMAL_TOL
+from hocbf.qp.problem import ROW_NORM_FLOOR
 
 DEFAULT_PENALTY = 1e8
 """Default slack penalty [u^2 / row^2]; see :class:`SlackHOCBFFilter`."""
 
 
 def worst_scaled_violation(rows: list[tuple[ca.SX, ca.SX]], u: ca.SX) -> ca.SX:
-    """max(0, max_i (c_i - a_i @ u) / max(1, ||a_i||_inf)): the QP layer's row measure."""
+    """max(0, max_i (c_i - a_i @ u) / max(||a_i||_inf, 1e-12)): the QP layer's measure."""
     worst = ca.SX(0.0)
     for a, c in rows:
-        scale = ca.fmax(1.0, ca.mmax(ca.fabs(a)))
+        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(a)))
         worst = ca.fmax(worst, (c - ca.dot(a, u)) / scale)
     return worst
 

@@ -10,8 +10,8 @@ Column kinds, fixed by a key's first value (absent steps get the filler):
 ====================  ===========================  ==========
 first value           column                       filler
 ====================  ===========================  ==========
-str                   str (object while filling)   ``""``
-bool                  bool                         ``False``
+str (or str array)    str (object while filling)   ``""``
+bool (or bool array)  bool                         ``False``
 enum member           object (the members)         ``None``
 number or array       float64, shape (N, *shape)   NaN
 ====================  ===========================  ==========
@@ -42,10 +42,12 @@ class InfoTable:
         self._kind: dict[str, str] = {}
 
     def _column(self, key: str, sample: Any) -> np.ndarray:
-        if isinstance(sample, str):
-            kind, col = _STR, np.full(self.n, "", dtype=object)
-        elif isinstance(sample, (bool, np.bool_)):
-            kind, col = _BOOL, np.zeros(self.n, dtype=bool)
+        shape = np.shape(sample)
+        array = isinstance(sample, np.ndarray)
+        if isinstance(sample, str) or (array and sample.dtype.kind in "UO"):
+            kind, col = _STR, np.full((self.n, *shape), "", dtype=object)
+        elif isinstance(sample, (bool, np.bool_)) or (array and sample.dtype == bool):
+            kind, col = _BOOL, np.zeros((self.n, *shape), dtype=bool)
         elif isinstance(sample, enum.Enum):
             kind, col = _ENUM, np.full(self.n, None, dtype=object)
         else:
@@ -69,9 +71,9 @@ class InfoTable:
             kind = self._kind[key]
             try:
                 if kind is _BOOL:
-                    col[k] = bool(value)
+                    col[k] = value if isinstance(value, np.ndarray) else bool(value)
                 elif kind is _STR:
-                    if not isinstance(value, str):
+                    if not isinstance(value, (str, np.ndarray)):
                         raise TypeError(f"expected str, got {type(value).__name__}")
                     col[k] = value
                 elif kind is _ENUM:

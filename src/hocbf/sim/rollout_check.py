@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from hocbf.qp import PRIMAL_TOL
+from hocbf.qp.problem import ROW_NORM_FLOOR
 
 # Stationarity of the identity-Hessian QP, relative to the size of its terms; DAQP's
 # active-set answers meet it to ~1e-15, the tolerance only absorbs round-off.
@@ -33,7 +34,7 @@ def chunk_residuals(
         box = np.maximum(lower - u, u - upper).max(axis=1, initial=-np.inf)
         worst = np.maximum(0.0, box)
         if A.shape[1]:
-            scale = np.maximum(1.0, np.abs(A).max(axis=2))
+            scale = np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=2))
             gap = (c - np.einsum("lkq,lq->lk", A, u)) / scale
             worst = np.maximum(worst, gap.max(axis=1))
     return np.where(np.isfinite(u).all(axis=1), worst, np.inf)
@@ -68,7 +69,7 @@ def chunk_kkt_ok(
     with np.errstate(invalid="ignore"):
         ok = stationary & (lam_a <= dual_tol).all(axis=1)
         if A.shape[1]:
-            scale = np.maximum(1.0, np.abs(A).max(axis=2))
+            scale = np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=2))
             slack = (np.einsum("lkq,lq->lk", A, z) - c) / scale
             ok &= ((lam_a >= -dual_tol) | (slack <= PRIMAL_TOL)).all(axis=1)
         ok &= ((lam_x >= -dual_tol) | (z - lower <= PRIMAL_TOL)).all(axis=1)
