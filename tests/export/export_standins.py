@@ -128,21 +128,16 @@ def double_integrator(u_max: float = 2.0, overlap_below: float | None = None) ->
     )
 
 
-def arm_qp55(u_max: float = 5.0) -> StandIn:
-    """QP (55) on the paper's arm, case 1: the HOCBF row of the obstacle barrier and the
-    feasibility row of its energy barrier, k_F from QP (22) (no Remark 2 search: delta = 1).
-
-    Settings s = [] ; no runtime parameters. diag = [b, b_F, k_F, rule].
-    """
-    arm = hocbf.models.PlanarArm3()
+def _arm_rows(arm, syms, center, radius, k1, k2, alpha_e, k_F0):
+    """The HOCBF row and the feasibility row (k_F of QP 22) of one arm obstacle, in the
+    step's symbols: (a, c, Lg_b_F, c_F, b, b_F, k_F, rule)."""
     system = arm.system
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = syms
     barrier = hocbf.HOCBF(
-        system, arm.obstacle_barrier((-1.0, 2.0), 0.1), [hocbf.Linear(14.0), hocbf.Linear(4.0)]
+        system, arm.obstacle_barrier(center, radius), [hocbf.Linear(k1), hocbf.Linear(k2)]
     )
-    energy = EnergyBarrier(barrier, 1.0, hocbf.Linear(1.0))
+    energy = EnergyBarrier(barrier, alpha_e, hocbf.Linear(1.0))
     feas = energy.feasibility
-    k_F0 = 1.85
-    t, x, u_nom, lo, hi, dlo, dhi, p, s = _symbols(6, 3, 0, 0)
     ones_b = ca.DM.ones(barrier.relative_degree)
     ones_e = ca.DM.ones(energy.energy.relative_degree)
 
@@ -159,22 +154,30 @@ def arm_qp55(u_max: float = 5.0) -> StandIn:
     k_adapt, rule, _ = adaptive_k_F_expr(k_F0, alpha_F, drift, Lg_b_F, a, -c, lo, hi)
     k_F = ca.if_else(b_F > 0, k_adapt, k_F0)
     rule = ca.if_else(b_F > 0, rule, -1.0)
-    H = ca.SX.eye(3)
-    f = -u_nom
+    return a, c, Lg_b_F, -(drift + k_F * alpha_F), in_x(barrier.b_expr), b_F, k_F, rule
+
+
+CASE1 = ((-1.0, 2.0), 0.1, 14.0, 4.0, 1.0, 1.85)
+CASE2_SECOND = ((-0.6, 2.2), 0.1, 15.0, 1.5, 2.0, 1.0)
+
+
+def arm_qp55(u_max: float = 5.0) -> StandIn:
+    """QP (55) on the paper's arm, case 1: the HOCBF row of the obstacle barrier and the
+    feasibility row of its energy barrier, k_F from QP (22) (no Remark 2 search: delta = 1).
+
+    Settings s = [] ; no runtime parameters. diag = [b, b_F, k_F, rule].
+    """
+    arm = hocbf.models.PlanarArm3()
+    syms = _symbols(6, 3, 0, 0)
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = syms
+    a, c, Lg_b_F, c_F, b, b_F, k_F, rule = _arm_rows(arm, syms, *CASE1)
     At = ca.horzcat(a, Lg_b_F)
-    rows_c = ca.vertcat(c, -(drift + k_F * alpha_F))
-    blower = ca.vertcat(lo, rows_c)
-    bupper = ca.vertcat(hi, ca.inf, ca.inf)
+    rows_c = ca.vertcat(c, c_F)
     u_pass = ca.fmin(ca.fmax(u_nom, lo), hi)
-    flags = ca.vertcat(0.0, _finite(f, At, rows_c, lo, hi))
-    diag = ca.vertcat(in_x(barrier.b_expr), b_F, k_F, rule)
-    step = ca.Function(
-        "arm_step",
-        [t, x, u_nom, lo, hi, dlo, dhi, p, s],
-        [H, f, At, blower, bupper, ca.SX(1.0), u_pass, flags, diag],
-        IN_NAMES,
-        OUT_NAMES,
-    )
+    flags = ca.vertcat(0.0, _finite(u_nom, At, rows_c, lo, hi))
+    outs = [ca.SX.eye(3), -u_nom, At, ca.vertcat(lo, rows_c), ca.vertcat(hi, ca.inf, ca.inf)]
+    outs += [ca.SX(1.0), u_pass, flags, ca.vertcat(b, b_F, k_F, rule)]
+    step = ca.Function("arm_step", syms, outs, IN_NAMES, OUT_NAMES)
     return StandIn(
         step,
         6,
@@ -185,6 +188,51 @@ def arm_qp55(u_max: float = 5.0) -> StandIn:
         np.full(3, -u_max),
         np.full(3, u_max),
         {"b": slice(0, 1), "b_F": slice(1, 2), "k_F": slice(2, 3), "k_F_rule": slice(3, 4)},
+    )
+
+
+def arm_type2(u_max: float = 5.0) -> StandIn:
+    """QP (60) on the arm, case 2: two QP (55) sub-filters switched by A_i = {0 <= b_i <=
+    T(x)} (T the kinetic energy, eq. 57). Outside both: mode 0; inside one: its two rows,
+    the other's rows vacuous (0 z >= -inf); inside both: all four rows, overlap flag.
+
+    diag = [b_1, b_2, b_F1, b_F2, k_F1, k_F2].
+    """
+    arm = hocbf.models.PlanarArm3()
+    syms = _symbols(6, 3, 0, 0)
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = syms
+    kinetic = arm.kinetic_energy(x)
+    cols, rhs, diag_b, diag_bF, diag_k, active = [], [], [], [], [], []
+    for params in (CASE1, CASE2_SECOND):
+        a, c, Lg_b_F, c_F, b, b_F, k_F, _ = _arm_rows(arm, syms, *params)
+        on = ca.logic_and(b >= 0, b <= kinetic)
+        active.append(on)
+        for col, rhs_i in ((a, c), (Lg_b_F, c_F)):
+            cols.append(ca.if_else(on, col, ca.SX.zeros(3)))
+            rhs.append(ca.if_else(on, rhs_i, -ca.inf))
+        diag_b.append(b)
+        diag_bF.append(b_F)
+        diag_k.append(k_F)
+    At = ca.horzcat(*cols)
+    rows_c = ca.vertcat(*rhs)
+    live_c = ca.vertcat(*(ca.if_else(r == -ca.inf, 0.0, r) for r in rhs))
+    u_pass = ca.fmin(ca.fmax(u_nom, lo), hi)
+    mode = ca.if_else(ca.logic_or(active[0], active[1]), 1.0, 0.0)
+    overlap = ca.if_else(ca.logic_and(active[0], active[1]), 1.0, 0.0)
+    flags = ca.vertcat(overlap, _finite(u_nom, At, live_c, lo, hi))
+    outs = [ca.SX.eye(3), -u_nom, At, ca.vertcat(lo, rows_c), ca.vertcat(hi, *[ca.inf] * 4)]
+    outs += [mode, u_pass, flags, ca.vertcat(*diag_b, *diag_bF, *diag_k)]
+    step = ca.Function("arm_type2_step", syms, outs, IN_NAMES, OUT_NAMES)
+    return StandIn(
+        step,
+        6,
+        3,
+        0,
+        0,
+        np.zeros(0),
+        np.full(3, -u_max),
+        np.full(3, u_max),
+        {"b": slice(0, 2), "b_F": slice(2, 4), "k_F": slice(4, 6)},
     )
 
 

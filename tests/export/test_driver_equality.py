@@ -31,6 +31,21 @@ def test_arm_qp55_matches_python_on_10000_states(arm_export):
     assert {0, 1} <= set(codes.tolist())
 
 
+def test_arm_type2_matches_python_on_5000_states(tmp_path):
+    """QP (60): activation by kinetic energy, vacuous rows, overlap of both sets."""
+    from export_standins import arm_type2
+
+    from hocbf.export import build, export_c
+
+    standin = arm_type2()
+    export = export_c(standin.step, tmp_path, "type2_filter", **standin.export_kwargs())
+    build(export)
+    rows = arm_rows(5_000, seed=20)
+    rows[:, 4:7] *= 0.6  # slower joints: some states in one set, some in both, some in none
+    codes = _compare(standin, export, rows)
+    assert {0, 1, 2, 4} <= set(codes.tolist())
+
+
 def test_arm_with_the_papers_time_varying_bound(arm_export):
     """u_max(t) = 3.5 + 1.5 cos(2 pi t / 5) and its rate, set per step (--bounds)."""
     from hocbf.scenarios.arm import time_varying_bound, time_varying_bound_rate
