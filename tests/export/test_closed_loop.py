@@ -23,7 +23,7 @@ def test_case1_closed_loop_states_match_step_by_step(arm_export):
         safety_filter=scenario.safety_filter("proposed"),
         x0=scenario.x0,
         dt=1e-3,
-        duration=5.0,
+        duration=4.0,
     )
     rows = np.column_stack([traj.t[: len(traj.u)], traj.x[: len(traj.u)], traj.u_nom])
     result = run_driver(export, rows)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import di_rows, needs_cc
 from export_standins import double_integrator, reference_rows
 
@@ -77,6 +77,8 @@ def test_filter_name_and_module_are_exclusive(tmp_path, capsys):
     assert "built-in filter name or --module" in capsys.readouterr().err
 
 
-def test_export_is_listed_in_the_help():
-    proc = subprocess.run(["hocbf", "export", "--help"], capture_output=True, text=True)
-    assert proc.returncode == 0 and "--module" in proc.stdout and "arm-qp55" in proc.stdout
+def test_export_is_listed_in_the_help(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export", "--help"])
+    out = capsys.readouterr().out
+    assert exit_info.value.code == 0 and "--module" in out and "arm-qp55" in out
