@@ -113,3 +113,24 @@ def test_diagnostics_and_active_rows(arm_export):
         assert np.all(np.abs(slack[result.active[i]]) <= 1e-6)
         assert not np.any(result.active[i][slack > 1e-6])
     assert result.active[ok].any()
+
+
+def test_post_function_is_evaluated_at_the_qp_point(tmp_path):
+    """post(z, diag) = [z_0 + z_1, 2 diag_0]: evaluated in C at DAQP's point."""
+    import casadi as ca
+
+    standin = double_integrator()
+    z, d = ca.SX.sym("z", 2), ca.SX.sym("diag", 2)
+    post = ca.Function("post", [z, d], [ca.vertcat(z[0] + z[1], 2 * d[0])])
+    export = export_c(
+        standin.step, tmp_path, "post_filter", post_function=post, **standin.export_kwargs()
+    )
+    build(export)
+    rows = di_rows(500, seed=21)
+    result = run_driver(export, rows, diag=True)
+    ok = result.status == 0
+    assert ok.sum() > 50
+    # on optimal rows u = clip(z) and z is inside the box up to DAQP's tolerance
+    np.testing.assert_allclose(result.post[ok, 0], result.u[ok].sum(axis=1), atol=1e-6)
+    np.testing.assert_allclose(result.post[:, 1], 2 * result.diag[:, 0], rtol=1e-15)
+    assert np.all(np.isnan(result.post[result.status == 2, 0]))  # no QP, no point

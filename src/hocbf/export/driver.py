@@ -32,7 +32,8 @@ class BuildError(HocbfError, RuntimeError):
 class DriverResult:
     """What the driver wrote: u (rows, q), status (rows,) int; timings with --repeat;
     with ``diag=True`` per row: diag (rows, d), active (rows, k) bool, qp_status
-    (-1: no QP), daqp_exitflag, residual and least_violation (NaN where not computed)."""
+    (-1: no QP), daqp_exitflag, residual and least_violation (NaN where not computed),
+    post (rows, d_post) from the post Function (empty without one)."""
 
     u: np.ndarray
     status: np.ndarray
@@ -44,6 +45,7 @@ class DriverResult:
     daqp_exitflag: np.ndarray | None = None
     residual: np.ndarray | None = None
     least_violation: np.ndarray | None = None
+    post: np.ndarray | None = None
 
 
 def build(export: Export, make: str = "make", jobs: int = 1) -> Path:
@@ -105,8 +107,8 @@ def run_driver(
         out = np.fromfile(path_out, dtype="<f8").reshape(-1, q + 1)
         extra = {}
         if diag:
-            d, k = export.shape.d, export.shape.k
-            table = np.fromfile(path_diag, dtype="<f8").reshape(-1, d + k + 4)
+            d, k, d_post = export.shape.d, export.shape.k, export.n_post
+            table = np.fromfile(path_diag, dtype="<f8").reshape(-1, d + k + 4 + d_post)
             extra = {
                 "diag": table[:, :d],
                 "active": table[:, d : d + k] != 0,
@@ -114,6 +116,7 @@ def run_driver(
                 "daqp_exitflag": table[:, d + k + 1].astype(int),
                 "residual": table[:, d + k + 2],
                 "least_violation": table[:, d + k + 3],
+                "post": table[:, d + k + 4 :],
             }
     median = p99 = None
     if repeat is not None:

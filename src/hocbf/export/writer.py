@@ -33,6 +33,7 @@ class Export:
         daqp: the DAQP the build files point at.
         code_bytes: size of the CasADi-generated step code (``<name>_qp_data.c``).
         work_doubles, work_ints: its work arrays (``sz_w``, ``sz_iw``).
+        n_post: entries of the post Function's output (0 without one).
     """
 
     directory: Path
@@ -42,6 +43,7 @@ class Export:
     code_bytes: int
     work_doubles: int
     work_ints: int
+    n_post: int = 0
 
     @property
     def driver(self) -> Path:
@@ -73,6 +75,7 @@ class Export:
             int(meta["code_bytes"]),
             int(work["sz_w"]),
             int(work["sz_iw"]),
+            int(meta.get("n_post", 0)),
         )
 
     @property
@@ -185,10 +188,11 @@ def export_c(
             "new_api": location.new_api,
         },
         "code_bytes": code_bytes,
+        "n_post": d_post,
         "work": sizes,
     }
     _write(out / "export.json", json.dumps(meta, indent=2, default=_json_float) + "\n")
-    return Export(out, name, shape, location, code_bytes, sizes["sz_w"], sizes["sz_iw"])
+    return Export(out, name, shape, location, code_bytes, sizes["sz_w"], sizes["sz_iw"], d_post)
 
 
 def _dense(fn: ca.Function, new_name: str) -> ca.Function:
