@@ -89,3 +89,20 @@ def test_single_input_filter(tmp_path):
     assert {0, 1} <= set(codes.tolist())
     ok = codes == 0
     np.testing.assert_allclose(result.u[ok], u_ref[ok], rtol=0, atol=1e-12)
+
+
+def test_mx_step_function_exports_the_same(tmp_path):
+    """A step written in MX (here: calling the SX step) gives the same driver output."""
+    import casadi as ca
+    from export_standins import double_integrator
+
+    from hocbf.export import build, export_c
+
+    standin = double_integrator()
+    sx = standin.step
+    args = [ca.MX.sym(sx.name_in(i), sx.size1_in(i)) for i in range(sx.n_in())]
+    mx = ca.Function("di_mx", args, sx.call(args))
+    export = export_c(mx, tmp_path, "mx_filter", **standin.export_kwargs())
+    build(export)
+    standin.step = mx
+    _compare(standin, export, di_rows(2000, seed=22))

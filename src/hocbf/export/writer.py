@@ -197,10 +197,14 @@ def export_c(
 
 def _dense(fn: ca.Function, new_name: str) -> ca.Function:
     """The same map with dense outputs (C buffers are then plain column-major arrays)."""
-    make = ca.SX.sym if fn.is_a("SXFunction") else ca.MX.sym
-    args = [make(fn.name_in(i), fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
-    outs = [ca.densify(o) for o in fn.call(args)]
-    return ca.Function(new_name, args, outs, fn.name_in(), fn.name_out())
+    shapes = [(fn.name_in(i), fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
+    if fn.is_a("SXFunction"):
+        sx_args = [ca.SX.sym(*shape) for shape in shapes]
+        sx_outs = [ca.densify(o) for o in fn.call(sx_args)]
+        return ca.Function(new_name, sx_args, sx_outs, fn.name_in(), fn.name_out())
+    mx_args = [ca.MX.sym(*shape) for shape in shapes]
+    mx_outs = [ca.densify(o) for o in fn.call(mx_args)]
+    return ca.Function(new_name, mx_args, mx_outs, fn.name_in(), fn.name_out())
 
 
 def _generate_casadi(functions: list[ca.Function], out: Path, stem: str) -> int:
@@ -323,7 +327,7 @@ def _build_values(name, shape, location, sizes, code_bytes, function) -> dict:
 
 
 def _read(template: str) -> str:
-    return resources.files("hocbf.export").joinpath("templates", template).read_text()
+    return (resources.files("hocbf.export") / "templates" / template).read_text()
 
 
 def _fill(template: str, values: dict) -> str:
