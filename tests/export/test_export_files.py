@@ -104,3 +104,26 @@ def test_cmake_build_gives_the_same_driver_output(tmp_path, di_export):
     by_cmake, by_make = run_driver(export, rows), run_driver(made, rows)
     np.testing.assert_array_equal(by_cmake.status, by_make.status)
     np.testing.assert_allclose(by_cmake.u, by_make.u, rtol=0, atol=1e-12)
+
+
+@needs_cc
+def test_daqp_from_an_install_prefix(tmp_path, di_export):
+    """A prefix with include/daqp/*.h and lib/libdaqpstat.a (here: links to CasADi's)."""
+    bundled = locate_daqp()
+    prefix = tmp_path / "prefix"
+    (prefix / "include").mkdir(parents=True)
+    (prefix / "lib").mkdir()
+    (prefix / "include" / "daqp").symlink_to(bundled.include_dir)
+    (prefix / "lib" / "libdaqpstat.a").symlink_to(bundled.library)
+    found = locate_daqp(prefix)
+    assert found.library == bundled.library.resolve() and found.source_dir is None
+    standin, made = di_export
+    export = export_c(
+        standin.step, tmp_path / "out", "di_filter", daqp=prefix, **standin.export_kwargs()
+    )
+    assert str(prefix) in (tmp_path / "out" / "README.md").read_text()
+    from hocbf.export import build
+
+    build(export)
+    rows = di_rows(300, seed=23)
+    np.testing.assert_array_equal(run_driver(export, rows).status, run_driver(made, rows).status)

@@ -50,7 +50,7 @@ def check_step(
     expected_in = (1, n_states, q, q, q, q, q, n_params, n_settings)
     for i, (name, size) in enumerate(zip(INPUTS, expected_in, strict=True)):
         sp = step.sparsity_in(i)
-        if sp.size2() != 1 and sp.numel() > 0 or sp.numel() != size:
+        if (sp.size2() != 1 and sp.numel() > 0) or sp.numel() != size:
             raise DimensionError(
                 f"step input {i} ({name}) must be a column of {size}, got {sp.size1()}x{sp.size2()}"
             )
