@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from hocbf.export.contract import ExportError
@@ -59,9 +60,32 @@ def export_filter(
         upper=upper,
         lower_rate=lower_rate,
         upper_rate=upper_rate,
-        post_function=getattr(flt, "post_function", None),
+        post_function=_post_of_solution(getattr(flt, "post_function", None), step),
         daqp=daqp,
     )
+
+
+def _post_of_solution(post: Any, step: Any) -> Any:
+    """The filter's post diagnostics as (z, diag) -> post, the C layer's form.
+
+    A filter's ``post_function`` takes the step's inputs and z; the parts that read only z
+    (slack, omega) are exported. One that needs the step's inputs too (the slack filter's
+    violation of its plain rows) is left out of the export, with a warning.
+    """
+    if post is None or post.numel_out(0) == 0:
+        return None
+    inputs = post.sx_in()
+    out = post.call(inputs)[0]
+    z, others = inputs[-1], ca.vertcat(*[ca.vec(v) for v in inputs[:-1]])
+    if ca.depends_on(out, others):
+        warnings.warn(
+            "this filter's post diagnostics read the step's inputs, not only its solution z: "
+            "the export leaves them out (docs/export.md)",
+            stacklevel=3,
+        )
+        return None
+    diag = ca.SX.sym("diag", step.numel_out(8))
+    return ca.Function(post.name() + "_z", [z, diag], [out])
 
 
 def time_filter_export(

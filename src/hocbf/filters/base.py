@@ -108,6 +108,34 @@ class SafetyFilter:
         return self._driver.compiled
 
     @property
+    def post_function(self):
+        """(step inputs, z) -> diagnostics of a solution (slack, omega, ...)."""
+        return self.step.post_function
+
+    @property
+    def settings(self) -> dict[str, float]:
+        """Live settings, name -> current value, in the order of the step's ``s``."""
+        return {s.name: float(self._settings[s.index]) for s in self.step.settings}
+
+    @property
+    def diagnostics(self) -> dict[str, slice]:
+        """Where each ``info`` entry sits in the step's ``diag`` output."""
+        return {e.name: e.slice for e in self.step.diagnostics.entries.values()}
+
+    def export_c(self, directory: Any, name: str = "filter", daqp: Any = None) -> Any:
+        """Write this filter as a self-contained C library (docs/export.md).
+
+        Args:
+            directory: output folder. name: the C prefix of the API (a C identifier).
+            daqp: where DAQP is (default: the DAQP inside the CasADi wheel).
+
+        Returns the :class:`hocbf.export.Export` description of what was written.
+        """
+        from hocbf.export import export_filter  # the export layer is loaded on demand
+
+        return export_filter(self, directory, name, daqp=daqp)
+
+    @property
     def parameters(self) -> dict[str, int]:
         """Runtime parameters: barrier name -> size, in the order of the step's ``p``."""
         return {b.name: b.size for b in self.step.params}

@@ -1,0 +1,57 @@
+"""The library's own filters exported through ``flt.export_c``: the C step equals
+``flt.solve`` (statuses identical; u to 1e-12 wherever the QP is solved)."""
+
+import numpy as np
+from conftest import arm_rows, needs_cc
+
+import hocbf
+from hocbf.export import build, run_driver
+from hocbf.models import double_integrator
+from hocbf.scenarios.registry import get_scenario
+
+CODES = {"OPTIMAL": 0, "INFEASIBLE": 1, "NOT_ACTIVE": 2, "FAILED": 3, "OVERLAP": 4}
+
+
+def compare(flt, rows, tmp_path, name):
+    export = flt.export_c(tmp_path / name, name=name)
+    build(export)
+    out = run_driver(export, rows)
+    n, q = flt.system.n_states, flt.system.n_controls
+    solved = 0
+    for i, r in enumerate(rows):
+        p = r[1 + n + q :]
+        res = flt.solve(r[0], r[1 : 1 + n], r[1 + n : 1 + n + q], params=p if p.size else None)
+        assert out.status[i] == CODES[res.status.name], i
+        if not res.info["fallback"]:  # the C fallback is its own (docs/export.md)
+            np.testing.assert_allclose(out.u[i], res.u, atol=1e-12, rtol=0, err_msg=str(i))
+            solved += 1
+    return solved
+
+
+@needs_cc
+def test_the_papers_qp55_exports_and_equals_the_python_filter(tmp_path):
+    flt = get_scenario("case1").safety_filter("proposed")
+    rows = arm_rows(2000, seed=3)
+    assert compare(flt, rows, tmp_path, "arm_qp55") > 1800
+
+
+@needs_cc
+def test_type2_with_overlaps_exports_and_equals_the_python_filter(tmp_path):
+    flt = get_scenario("case2").safety_filter("proposed")
+    rows = arm_rows(1000, seed=4)
+    statuses = {flt.solve(r[0], r[1:7], r[7:10]).status for r in rows[:300]}
+    assert hocbf.QPStatus.NOT_ACTIVE in statuses
+    assert compare(flt, rows, tmp_path, "arm_qp60") > 0
+
+
+@needs_cc
+def test_a_parameterised_plain_filter_exports_with_its_parameters(tmp_path):
+    di = double_integrator(2)
+    h = lambda x, p: (x[0] - p[0]) ** 2 + (x[1] - p[1]) ** 2 - p[2] ** 2  # noqa: E731
+    bar = hocbf.HOCBF(di, h, [hocbf.Linear(2.0), hocbf.Linear(2.0)], name="disc", n_params=3)
+    flt = hocbf.HOCBFFilter(di, bar, hocbf.InputBounds([-2.0, -2.0], [2.0, 2.0]))
+    rng = np.random.default_rng(5)
+    x, u_nom = rng.normal(size=(1000, 4)), 3 * rng.normal(size=(1000, 2))
+    p = np.column_stack([rng.normal(size=(1000, 2)), rng.uniform(0.2, 0.6, 1000)])
+    rows = np.column_stack([np.zeros(1000), x, u_nom, p])
+    assert compare(flt, rows, tmp_path, "di_disc") > 500
