@@ -70,12 +70,16 @@ class Diagnostics:
         return ca.vertcat(*self._exprs) if self._exprs else ca.SX(0, 1)
 
     def decode(self, values: np.ndarray) -> dict[str, Any]:
-        """The ``info`` entries of one step from its (size,) diagnostics vector."""
-        out: dict[str, Any] = {}
-        for e in self.entries.values():
-            v = values[e.start : e.start + e.size]
-            out[e.name] = _typed(e, v[0] if e.scalar else v)
-        return out
+        """The ``info`` entries of one step from its (size,) diagnostics vector.
+
+        On the per-step path: each entry's reader is made once (a step decodes ~10 entries
+        in a few microseconds).
+        """
+        readers = self.__dict__.get("_readers")
+        if readers is None:
+            readers = self._readers = [(e.name, _reader(e)) for e in self.entries.values()]
+        v = values.tolist()  # Python floats: indexing them is cheaper than NumPy scalars
+        return {name: read(v) for name, read in readers}
 
     def decode_rows(self, values: np.ndarray) -> dict[str, np.ndarray]:
         """Per-step arrays from an (L, size) block of diagnostics rows (a rollout chunk)."""
@@ -84,6 +88,22 @@ class Diagnostics:
             v = values[:, e.start : e.start + e.size]
             out[e.name] = _typed(e, v[:, 0] if e.scalar else v)
         return out
+
+
+def _reader(e: Entry) -> Any:
+    """values (a list of the step's floats) -> the entry's typed value (module docstring)."""
+    i, j = e.start, e.start + e.size
+    if e.kind == "float":
+        return (lambda v: v[i]) if e.scalar else (lambda v: np.array(v[i:j]))
+    if e.kind == "bool":
+        return (lambda v: v[i] > 0.5) if e.scalar else (lambda v: np.array(v[i:j]) > 0.5)
+    if e.kind == "int":
+        return lambda v: int(v[i])
+    table = ("", *e.names)  # code -1 -> ""
+    if e.scalar:
+        return lambda v: table[int(v[i]) + 1]
+    width = max(len(n) for n in table) or 1
+    return lambda v: np.array([table[int(c) + 1] for c in v[i:j]], dtype=f"<U{width}")
 
 
 def _typed(e: Entry, v: Any) -> Any:

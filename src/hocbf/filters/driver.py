@@ -65,15 +65,23 @@ class StepDriver:
         self.rates[0][:], self.rates[1][:] = self.bounds.rate(t)
 
     def evaluate(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None) -> None:
-        """Write the step's inputs and evaluate it (the QP is then in ``self.qp``)."""
-        _write_finite(self.x, x, "x")
-        _write_finite(self.u_nom, u_nom, "u_nom")
+        """Write the step's inputs and evaluate it (the QP is then in ``self.qp``).
+
+        Raises NonFiniteInputError for a NaN or infinite x or u_nom (the step's finite
+        flag covers them, so the check costs nothing on a finite step).
+        """
+        _write(self.x, x, "x")
+        _write(self.u_nom, u_nom, "u_nom")
         self.t[0] = t
         if self.varying:
             self._write_bounds(t)
         if p is not None:
             self.p[:] = p
         self.fn.evaluate()
+        if self.flags[1] < 0.5:
+            for buffer, what in ((self.x, "x"), (self.u_nom, "u_nom")):
+                if not np.isfinite(buffer).all():
+                    raise NonFiniteInputError(f"{what} must be finite, got {buffer.tolist()}")
 
     def solve(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None,
               policy: OnInfeasible) -> FilterResult:  # fmt: skip
@@ -81,22 +89,23 @@ class StepDriver:
         self.evaluate(t, x, u_nom, p)
         info = self.step.diagnostics.decode(self.diag)
         q = self.step.q
-        if self.mode[0] < 0.5:
+        overlap, finite = self.flags.tolist()
+        if finite < 0.5:
+            z, status = self._non_finite(info)
+        elif self.mode[0] < 0.5:
             z = np.concatenate([self.u_pass, np.zeros(self.step.nz - q)])
             status = QPStatus.NOT_ACTIVE
             info.update(qp_status=status, solver_reason=NOT_ACTIVE_REASON, residual=math.nan,
                         fallback=False, worst_violation=0.0)  # fmt: skip
-        elif self.flags[1] < 0.5:
-            z, status = self._non_finite(info)
         else:
             z, status = self._solve_qp(policy, info)
-        if self.flags[0] > 0.5:  # Type-2 overlap: the QP's own status stays in qp_status
+        if overlap > 0.5:  # Type-2 overlap: the QP's own status stays in qp_status
             status = QPStatus.OVERLAP
         if self.post is not None:
             self.post.inputs[-1][:] = z
             self.post.evaluate()
             info.update(self.step.post_diagnostics.decode(self.post.outputs[0]))
-        return FilterResult(z[:q].copy(), status, info)
+        return FilterResult(z[:q] if z.shape[0] == q else z[:q].copy(), status, info)
 
     def _solve_qp(self, policy: OnInfeasible, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
         qp = self.qp
@@ -116,8 +125,8 @@ class StepDriver:
         qp = binding_rows(self.qp.snapshot())
         bad = ~(np.isfinite(qp.A).all(axis=1) & np.isfinite(qp.c))
         names = [qp.row_label(i) for i in np.flatnonzero(bad)]
-        what = ", ".join(names) if names else "the cost (H or f)"
-        reason = f"non-finite QP data in {what}: the step's terms are NaN or inf at this state"
+        what = ", ".join(names) if names else "the cost or a switching quantity (activation)"
+        reason = f"non-finite data in {what}: the step's terms are NaN or inf at this state"
         keep = ~bad
         finite = QP(qp.H, np.nan_to_num(qp.q), qp.A[keep], qp.c[keep], qp.lower, qp.upper,
                     tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k))  # fmt: skip
@@ -128,8 +137,9 @@ class StepDriver:
 
 
 def binding_rows(qp: QP) -> QP:
-    """``qp`` without its rows ``a z >= -inf`` (never violated)."""
-    keep = ~np.isneginf(qp.c)
+    """``qp`` without its switched-off rows ``0 z >= -inf`` (never violated); a row whose
+    c overflowed to -inf with a non-zero a stays (it is non-finite data)."""
+    keep = ~(np.isneginf(qp.c) & (qp.A == 0).all(axis=1))
     if keep.all():
         return qp
     names = tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k) if qp.row_names else ()
@@ -160,10 +170,8 @@ def interpret(
     return z, solution.status
 
 
-def _write_finite(buffer: np.ndarray, value: Any, what: str) -> None:
+def _write(buffer: np.ndarray, value: Any, what: str) -> None:
     if type(value) is np.ndarray and value.shape == buffer.shape:
         buffer[:] = value
     else:
         buffer[:] = as_vector(value, buffer.shape[0], what)
-    if not math.isfinite(buffer.sum()):
-        raise NonFiniteInputError(f"{what} must be finite, got {buffer.tolist()}")

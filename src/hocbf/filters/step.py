@@ -141,6 +141,7 @@ class QPBuilder:
         self._settings: list[tuple[Setting, ca.SX]] = []
         self._per_barrier: dict[str, _PerBarrier] = {}
         self._post: list[tuple[str, str, Callable[[ca.SX], Any], bool]] = []
+        self._must_be_finite: list[ca.SX] = []
 
     # -- inputs --------------------------------------------------------------------------
     def params(self, name: str, size: int) -> ca.SX:
@@ -179,6 +180,11 @@ class QPBuilder:
     @property
     def n_settings(self) -> int:
         return len(self._settings)
+
+    def require_finite(self, expr: Any) -> None:
+        """A quantity the step decides with (a Type-2 activation edge): NaN or inf there
+        makes the step FAILED, like non-finite QP data."""
+        self._must_be_finite.append(ca.vec(ca.SX(expr)))
 
     # -- terms ---------------------------------------------------------------------------
     def add_variables(self, size: int, lower: Any, upper: Any, weight: Any, linear: Any) -> int:
@@ -236,7 +242,8 @@ class QPBuilder:
         zlo, zhi = ca.vertcat(zlo, w_lo), ca.vertcat(zhi, w_hi)
         A = ca.SX.zeros(k, nz)
         c = ca.SX.zeros(k, 1)
-        finite = [ca.fabs(f) < ca.inf]
+        # the inputs too: a NaN state component the rows do not read is still an error
+        finite = [ca.fabs(f) < ca.inf, ca.fabs(sym.x) < ca.inf, ca.fabs(sym.u_nom) < ca.inf]
         for i, row in enumerate(self._rows):
             a_full = ca.horzcat(row.a, ca.SX.zeros(1, self._nw))
             for j, coef in row.w.items():
@@ -249,6 +256,7 @@ class QPBuilder:
                 A[i, :] = ca.if_else(row.active, a_full, ca.SX.zeros(1, nz))
                 c[i] = ca.if_else(row.active, row.c, -ca.inf)
                 finite.append(ca.if_else(row.active, ok, ca.DM.ones(ok.shape)))
+        finite += [ca.fabs(e) < ca.inf for e in self._must_be_finite]
         all_finite = ca.mmin(ca.vertcat(*finite))
         u_pass = ca.fmin(ca.fmax(sym.u_nom, sym.lower), sym.upper)
         for key, entry in self._per_barrier.items():

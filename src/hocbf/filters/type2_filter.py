@@ -92,6 +92,7 @@ class Type2Filter(SafetyFilter):
     def add_terms(self, builder: QPBuilder) -> None:
         sym = builder.sym
         edges = self._edges(sym.x)
+        builder.require_finite(edges)
         active, sub_settings = [], []
         for i, sub in enumerate(self.filters):
             row = sub.row if isinstance(sub, FeasibilityGuaranteedFilter) else sub.barriers[0]
@@ -155,7 +156,8 @@ def symbolic_activation(a: Any, system: ControlAffineSystem) -> ca.SX:
     rng = np.random.default_rng(0)
     for x in rng.standard_normal((ACTIVATION_SAMPLES, system.n_states)):
         want, got = float(a(x)), float(fn(x))
-        if not abs(got - want) <= ACTIVATION_RTOL * max(1.0, abs(want)):
+        both_nan = np.isnan(want) and np.isnan(got)  # undefined there either way: FAILED
+        if not both_nan and not abs(got - want) <= ACTIVATION_RTOL * max(1.0, abs(want)):
             raise NotCompilableError(
                 f"the symbolic form of activation {a!r} gives {got!r} at x={x.tolist()}, "
                 f"the callable {want!r}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from hocbf.core.system import ControlAffineSystem
 
@@ -20,9 +21,12 @@ def double_integrator(dim: int = 2, name: str = "double_integrator") -> ControlA
 
 def disc_obstacle(center: tuple[float, ...], radius: float):
     """h(x) = |p - center|^2 - radius^2 (m^2) for a state x = [p, v]."""
-    if radius <= 0:
-        raise ValueError(f"radius must be > 0 [m], got {radius!r}")
-    c = ca.DM(list(center))
+    if not (isinstance(radius, (int, float)) and np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a finite number > 0 [m], got {radius!r}")
+    c = np.asarray(center, dtype=float).reshape(-1)
+    if not np.isfinite(c).all():
+        raise ValueError(f"center must be finite [m], got {center!r}")
+    c = ca.DM(c)
 
     def h(x: ca.SX) -> ca.SX:
         d = x[: c.numel()] - c

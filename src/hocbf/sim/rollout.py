@@ -411,7 +411,7 @@ class _Run:
         )
         reason[finite & ~qp_finite] = "non_finite_qp"
         reason[finite & qp_finite & use_qp & ~verified] = "unverified_qp"
-        trusted = finite & (~use_qp | (qp_finite & verified))
+        trusted = finite & qp_finite & (~use_qp | verified)
         return trusted, reason, use_qp, residual
 
     def _record_compiled(

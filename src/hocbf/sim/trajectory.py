@@ -54,8 +54,18 @@ class Trajectory:
         return float(self.metadata.get("dt", self.t[1] - self.t[0]))
 
     def count(self, status: QPStatus) -> int:
-        """Number of steps whose filter reported ``status``."""
-        return int(sum(s is status for s in self.status))
+        """Number of steps whose filter reported ``status``, or whose QP did.
+
+        An OVERLAP step (Type-2) is counted under OVERLAP and under its joint QP's own
+        status (``info["qp_status"]``): ``count(INFEASIBLE)`` includes infeasible QPs
+        at overlaps.
+        """
+        n = sum(s is status for s in self.status)
+        qp = self.info.get("qp_status")
+        if status is not QPStatus.OVERLAP and qp is not None:
+            n += sum(q is status for s, q in zip(self.status, qp, strict=True)
+                     if s is QPStatus.OVERLAP)  # fmt: skip
+        return int(n)
 
     def barrier_values(self, barrier: Any, params: Any = None) -> np.ndarray:
         """b(t_k, x_k, p_k) at every sample, (N + 1,), in one mapped CasADi call.
