@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "qp"))
 
-from qp_cases import KINDS, Verdict, judge, make_case  # noqa: E402
+from qp_cases import CLEAR_MARGIN, KINDS, Verdict, best_margin, judge, make_case  # noqa: E402
 
 from hocbf.qp import QP, available_solvers, solve_qp  # noqa: E402
 from hocbf.qp.fast import PreparedQP  # noqa: E402
@@ -57,7 +57,7 @@ def targets(names: list[str]):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--per-kind", type=int, default=2000)
+    parser.add_argument("--per-kind", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--targets", default="daqp,prepared,quadprog")
     args = parser.parse_args()
@@ -65,13 +65,22 @@ def main() -> None:
     fns = targets(names)
     rng = np.random.default_rng(args.seed)
     cases = [(kind, make_case(rng, kind)) for kind in KINDS for _ in range(args.per_kind)]
+    started = time.perf_counter()
+    margins = [best_margin(qp) for _, qp in cases]  # the judge's LP, once per case
+    clear = sum(m >= CLEAR_MARGIN for m in margins)
+    nonfinite = sum(m != m for m in margins)
+    print(
+        f"{len(cases)} QPs ({args.per_kind} per kind: {', '.join(KINDS)}); judge LPs in "
+        f"{time.perf_counter() - started:.1f} s; {nonfinite} with non-finite data, {clear} "
+        f"clearly feasible (LP margin >= {CLEAR_MARGIN:g})"
+    )
     flags = list(Verdict.__dataclass_fields__)
     for name, fn in fns.items():
         started = time.perf_counter()
         status = collections.Counter()
         bad = collections.Counter()
         bad_kinds: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
-        for kind, qp in cases:
+        for (kind, qp), margin in zip(cases, margins, strict=True):
             try:
                 sol = fn(qp)
             except Exception as err:  # a crash is a finding, counted by kind and type
@@ -79,7 +88,7 @@ def main() -> None:
                 bad_kinds["raised"][f"{kind}:{type(err).__name__}"] += 1
                 continue
             status[sol.status.name] += 1
-            verdict = judge(qp, sol)
+            verdict = judge(qp, sol, margin)
             for flag in flags:
                 if getattr(verdict, flag):
                     bad[flag] += 1

@@ -32,7 +32,7 @@ KINDS = (
 )
 """Case kinds; every kind but "nonfinite" has finite data."""
 
-# Rows with a 2-norm below this are judged as the constant constraint 0 >= c (qp.verify).
+# Rows with an inf-norm below this are judged as the constant constraint 0 >= c (qp.verify).
 _FLOOR = 1e-12
 # "Clearly feasible": some input in the box satisfies every row with this much margin
 # (geometric distance), so a FAILED answer there is the solver's fault, not round-off.
@@ -106,12 +106,23 @@ def finite(qp: QP) -> bool:
 
 def violation(qp: QP, u: np.ndarray) -> float:
     """Documented measure, recomputed here: worst of the box violations and of
-    ``(c_i - a_i u) / max(||a_i||_2, 1e-12)`` over the rows; inf for a non-finite u."""
+    ``(c_i - a_i u) / max(||a_i||_inf, 1e-12)`` over the rows; inf for a non-finite u."""
     if not np.isfinite(u).all():
         return math.inf
     worst = max(0.0, float((qp.lower - u).max()), float((u - qp.upper).max()))
     for a, ci in zip(qp.A, qp.c, strict=True):
-        worst = max(worst, (ci - float(a @ u)) / max(float(np.linalg.norm(a)), _FLOOR))
+        worst = max(worst, (ci - float(a @ u)) / max(float(np.abs(a).max()), _FLOOR))
+    return worst
+
+
+def geometric_violation(qp: QP, u: np.ndarray) -> float:
+    """Worst Euclidean distance of ``u`` to a violated row's half-space (rows with
+    ``||a||_2 > 0``), and to the box."""
+    worst = max(0.0, float((qp.lower - u).max()), float((u - qp.upper).max()))
+    for a, ci in zip(qp.A, qp.c, strict=True):
+        norm = float(np.linalg.norm(a))
+        if norm > 0:
+            worst = max(worst, (ci - float(a @ u)) / norm)
     return worst
 
 
@@ -128,7 +139,7 @@ def best_margin(qp: QP) -> float:
     n, k = qp.n, qp.k
     if k == 0:
         return math.inf
-    norms = np.maximum(np.linalg.norm(qp.A, axis=1), _FLOOR)
+    norms = np.maximum(np.abs(qp.A).max(axis=1), _FLOOR)
     # max s  s.t.  (a_i u - c_i) / norm_i >= s, box; s capped so the LP stays bounded.
     A_ub = np.hstack((-qp.A / norms[:, None], np.ones((k, 1))))
     b_ub = -qp.c / norms
@@ -153,8 +164,9 @@ class Verdict:
     geometric_1e4: bool = False  # OPTIMAL with a row violated by > 1e-4 geometrically
 
 
-def judge(qp: QP, sol: QPSolution) -> Verdict:
-    """Compare ``sol`` with the independent measure and LP (see :class:`Verdict`)."""
+def judge(qp: QP, sol: QPSolution, margin: float | None = None) -> Verdict:
+    """Compare ``sol`` with the independent measure and LP (see :class:`Verdict`);
+    ``margin`` is :func:`best_margin` of ``qp`` if already known."""
     v = Verdict()
     ok_data = finite(qp)
     if sol.status is QPStatus.OPTIMAL:
@@ -163,13 +175,14 @@ def judge(qp: QP, sol: QPSolution) -> Verdict:
             return v
         measure = violation(qp, sol.u)
         v.optimal_violating = measure > PRIMAL_TOL
-        v.geometric_1e4 = measure > 1e-4
+        v.geometric_1e4 = geometric_violation(qp, sol.u) > 1e-4
         box = max(0.0, float((qp.lower - sol.u).max()), float((sol.u - qp.upper).max()))
         v.out_of_bounds = box > PRIMAL_TOL
         return v
     if not ok_data:
         return v
-    margin = best_margin(qp)
+    if margin is None:
+        margin = best_margin(qp)
     if sol.status is QPStatus.INFEASIBLE:
         v.uncertified_infeasible = margin >= -PRIMAL_TOL
     elif sol.status is QPStatus.FAILED:

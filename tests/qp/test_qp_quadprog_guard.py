@@ -87,3 +87,12 @@ def test_scaled_rows_and_zero_rows_still_give_the_optimum():
 def test_zero_row_that_cannot_hold_is_certified_infeasible():
     qp = QP.checked(np.eye(1), np.zeros(1), [[0.0]], [1.0], [-1.0], [1.0])
     assert solve_qp(qp, "quadprog").status is QPStatus.INFEASIBLE
+
+
+def test_equal_bounds_are_equalities_not_an_inconsistency():
+    # u0 fixed at 0.5 by its bounds, u0 + u1 >= 1: u = (0.5, 0.5). As two opposite
+    # inequalities quadprog called such QPs "inconsistent".
+    qp = QP.checked(np.eye(2), np.zeros(2), [[1.0, 1.0]], [1.0], [0.5, -2.0], [0.5, 2.0])
+    sol = solve_qp(qp, "quadprog")
+    assert sol.status is QPStatus.OPTIMAL
+    np.testing.assert_allclose(sol.u, [0.5, 0.5], atol=1e-9)

@@ -243,14 +243,17 @@ def solve_quadprog(qp: QP) -> RawResult:
         return RawResult(None, RawFlag.INFEASIBLE, None, "quadprog: a zero row needs 0 >= c > 0")
     A, c = A[~zero], c[~zero]
     eye = np.eye(qp.n)
-    has_lower = np.isfinite(qp.lower)
-    has_upper = np.isfinite(qp.upper)
+    # An input with lower == upper is one equality (quadprog's first meq columns): as two
+    # opposite inequalities it made quadprog call feasible QPs inconsistent.
+    fixed = qp.lower == qp.upper
+    has_lower = np.isfinite(qp.lower) & ~fixed
+    has_upper = np.isfinite(qp.upper) & ~fixed
     # Infinite box sides are dropped: quadprog has no notion of an absent bound.
-    C = np.vstack((A, eye[has_lower], -eye[has_upper])).T
-    b = np.concatenate((c, qp.lower[has_lower], -qp.upper[has_upper]))
+    C = np.vstack((eye[fixed], A, eye[has_lower], -eye[has_upper])).T
+    b = np.concatenate((qp.lower[fixed], c, qp.lower[has_lower], -qp.upper[has_upper]))
     try:
         if b.size:
-            x, _, _, iters, _, _ = quadprog.solve_qp(H, -q, C, b, 0)
+            x, _, _, iters, _, _ = quadprog.solve_qp(H, -q, C, b, int(fixed.sum()))
         else:
             # quadprog indexes C[0] even when C has zero columns, so call it without C.
             x, _, _, iters, _, _ = quadprog.solve_qp(H, -q)
