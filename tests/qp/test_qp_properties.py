@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from qp_cases import KINDS, finite, judge, make_case, violation
 
+from hocbf.errors import ArgumentTypeError, DimensionError
 from hocbf.qp import PRIMAL_TOL, QP, QPStatus, available_solvers, solve_qp
 from hocbf.qp.backends import RawFlag, solve_clarabel
 from hocbf.qp.fast import PreparedQP
@@ -112,3 +113,14 @@ def test_non_finite_entry_is_failed_with_the_entry_named(where, bad):
         assert sol.status is QPStatus.FAILED, (path, sol)
         name = where if where not in ("lower", "upper") else "box of u"
         assert name in sol.reason and "not finite" in sol.reason, (path, sol.reason)
+
+
+def test_solve_qp_of_something_else_is_a_named_type_error():
+    with pytest.raises(ArgumentTypeError, match="qp must be a hocbf.qp.QP"):
+        solve_qp(None)
+
+
+@pytest.mark.parametrize("n, k", [(0, 1), (2, -1), (True, 1), (2.0, 1)])
+def test_prepared_qp_sizes_are_checked(n, k):
+    with pytest.raises(DimensionError, match="must be an integer"):
+        PreparedQP(n, k)

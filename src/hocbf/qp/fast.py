@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from hocbf.core.compiled import CompiledFunction
+from hocbf.errors import DimensionError
 from hocbf.qp.backends import _load, daqp_result
 from hocbf.qp.daqp_direct import direct_solver
 from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPSolution, QPStatus
@@ -53,7 +54,15 @@ class PreparedQP:
     """
 
     def __init__(self, n: int, k: int, row_names: tuple[str, ...] = ()) -> None:
-        self.n, self.k, self.row_names = n, k, row_names
+        for name, value, least in (("n", n, 1), ("k", k, 0)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise DimensionError(f"{name} must be an integer >= {least}, got {value!r}")
+        if row_names and len(row_names) != k:
+            raise DimensionError(
+                f"row_names must be empty or have k = {k} labels, got {row_names!r}"
+            )
+        n, k = int(n), int(k)
+        self.n, self.k, self.row_names = n, k, tuple(row_names)
         self.H = np.eye(n)
         self.f = np.zeros(n)
         self.bupper = np.zeros(n + k)

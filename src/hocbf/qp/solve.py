@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from hocbf.errors import ArgumentTypeError
 from hocbf.qp.backends import RawFlag, RawResult, solve_raw
 from hocbf.qp.problem import QP, QPSolution, QPStatus
 from hocbf.qp.verify import PRIMAL_TOL, data_fault, min_worst_violation, residual, worst_row
@@ -32,7 +33,12 @@ def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
     Raises:
         UnknownSolverError: unknown ``solver`` (the message lists the valid names).
         SolverNotInstalledError: the backend is not installed (the message has the pip hint).
+        ArgumentTypeError: ``qp`` is not a :class:`QP`.
     """
+    if not isinstance(qp, QP):
+        raise ArgumentTypeError(
+            f"qp must be a hocbf.qp.QP (build one with QP.checked), got {type(qp).__name__}"
+        )
     fault = data_fault(qp)
     if fault is not None:
         return _bad_data(fault, solver, None)
