@@ -26,7 +26,7 @@ from hocbf.filters.augmented_qp import (
 from hocbf.filters.hocbf_filter import check_bounds, checked_nominal
 from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.qp import PRIMAL_TOL, QP
-from hocbf.qp.verify import row_scales
+from hocbf.qp.verify import ROW_NORM_FLOOR, row_scales
 
 DEFAULT_PENALTY = 1e8
 """Default slack penalty [u^2 / row^2]; see :class:`SlackHOCBFFilter`."""
@@ -53,7 +53,7 @@ class SlackHOCBFFilter:
 
     A step is *relaxed* when the returned u violates some barrier's condition (9) by more
     than ``relax_tol``, measured like the QP verification: (c_i - a_i @ u) scaled by
-    max(1, ||a_i||_inf). Default PRIMAL_TOL = 1e-6.
+    max(||a_i||_inf, 1e-12) (hocbf.qp.verify's measure). Default PRIMAL_TOL = 1e-6.
 
     With the ``"daqp"`` solver a step runs on the compiled path (one Function writes the
     z-QP into fixed buffers, see :mod:`hocbf.filters.augmented_qp`); any other solver
@@ -192,13 +192,14 @@ class SlackHOCBFFilter:
 def _violation_function(q: int, n_bar: int) -> ca.Function:
     """(u (q), A_z (N (q + N), row-major), c (N)) -> [worst scaled violation of the plain
     rows a_i @ u >= c_i, >= 0]: the ``hocbf_violation`` of the general path, where
-    a_i is the first q entries of row i of A_z and the scale is max(1, ||a_i||_inf)."""
+    a_i is the first q entries of row i of A_z and the scale is qp.verify's
+    max(||a_i||_inf, ROW_NORM_FLOOR)."""
     u = ca.SX.sym("u", q)
     a_flat = ca.SX.sym("A_z", n_bar * (q + n_bar))
     c = ca.SX.sym("c", n_bar)
     worst = ca.SX(0.0)
     for i in range(n_bar):
         row = a_flat[i * (q + n_bar) : i * (q + n_bar) + q]
-        scale = ca.fmax(1.0, ca.mmax(ca.fabs(row)))
+        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(row)))
         worst = ca.fmax(worst, (c[i] - ca.dot(row, u)) / scale)
     return ca.Function("slack_hocbf_violation", [u, a_flat, c], [worst])
