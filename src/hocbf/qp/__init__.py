@@ -10,16 +10,20 @@ from hocbf.qp.problem import QP, QPError, QPSolution, QPStatus
 from hocbf.qp.solve import solve_qp
 from hocbf.qp.verify import (
     PRIMAL_TOL,
+    ROW_NORM_FLOOR,
     VerificationError,
     certify_infeasible,
     closest_least_violation,
+    data_fault,
     least_violation,
     residual,
+    row_scales,
 )
 
 __all__ = [
     "PRIMAL_TOL",
     "QP",
+    "ROW_NORM_FLOOR",
     "SOLVERS",
     "QPError",
     "QPSolution",
@@ -29,7 +33,9 @@ __all__ = [
     "available_solvers",
     "certify_infeasible",
     "closest_least_violation",
+    "data_fault",
     "least_violation",
     "residual",
+    "row_scales",
     "solve_qp",
 ]
