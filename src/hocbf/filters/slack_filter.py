@@ -48,7 +48,7 @@ class SlackHOCBFFilter(SafetyFilter):
 
     A step is *relaxed* when the returned u violates some barrier's condition (9) by more
     than ``relax_tol``, measured like the QP verification: (c_i - a_i @ u) scaled by
-    max(1, ||a_i||_inf). Default PRIMAL_TOL = 1e-6.
+    max(||a_i||_inf, 1e-12) (hocbf.qp.verify's measure). Default PRIMAL_TOL = 1e-6.
 
     Args:
         system, bounds, solver, on_infeasible, compile, weight: see
