@@ -276,8 +276,10 @@ def start_margins(scenario: Any, proposed: Any = None) -> dict[str, float]:
     if len(filters) != len(parts):
         raise TypeError(f"the proposed method must be built of QP (20) filters, got {flt!r}")
     x0 = scenario.x0
+    # each filter's HOCBF row is the position barrier of its obstacle (for the energy
+    # methods too): psi from those, so only public filter attributes are read here
     out = {
-        "psi_x0": min(float(np.min(f.row.psi(x0))) for f in filters),
+        "psi_x0": min(float(np.min(bar.psi(x0))) for bar in scenario.position_barriers),
         "b_F_x0": min(f.b_F(0.0, x0) for f in filters),
     }
     energy = [f.barrier.value(x0) for f in filters if isinstance(f.barrier, EnergyBarrier)]

@@ -173,21 +173,29 @@ def barrier_values(setup: Any, traj: Trajectory) -> tuple[np.ndarray, np.ndarray
     barriers = measured_barriers(setup)
     if not barriers:
         raise ValueError("the setup has no barriers to measure")
-    x, u = traj.x, traj.u
+    x, u, t = traj.x, traj.u, traj.t
     rk4 = rk4_step_function(setup.system).map(x.shape[0] - 1)
-    inside = [np.asarray(rk4(x[:-1].T, u.T, s * traj.dt)).T for s in HERMITE_FRACTIONS]
-    at_samples = np.column_stack([_values(b, x) for b in barriers])
-    between = np.column_stack([_values(b, np.vstack(inside)) for b in barriers])
+    inside = np.vstack([np.asarray(rk4(x[:-1].T, u.T, s * traj.dt)).T for s in HERMITE_FRACTIONS])
+    t_inside = np.concatenate([t[:-1] + s * traj.dt for s in HERMITE_FRACTIONS])
+    at_samples = np.column_stack([_values(b, x, t) for b in barriers])
+    between = np.column_stack([_values(b, inside, t_inside) for b in barriers])
     return at_samples, np.minimum(at_samples.min(axis=0), between.min(axis=0, initial=np.inf))
 
 
-def _values(barrier: Any, x: np.ndarray) -> np.ndarray:
-    """b(x) at every row of x (K, n)."""
+def _values(barrier: Any, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """b at every row of x (K, n) and time of t (K,) [s]."""
+    if getattr(barrier, "n_params", 0):
+        raise ValueError(
+            f"barrier {getattr(barrier, 'name', barrier)!r} takes runtime parameters; give "
+            "the Setup barriers without them, or override Family.measure"
+        )
+    if hasattr(barrier, "psi_samples"):  # HOCBF with time and parameters: one call
+        return np.asarray(barrier.psi_samples(x, t))[:, 0]
     fn = getattr(barrier, "psi_function", None)
-    if fn is not None and fn.n_in() == 2:  # (x, delta) -> psi: one vectorised call
+    if fn is not None and fn.n_in() == 2:  # HOCBF (x, delta) -> psi: one vectorised call
         out = fn.map(x.shape[0])(x.T, np.ones((barrier.relative_degree, x.shape[0])))
         return np.asarray(out)[0]
-    return np.array([barrier.value(row) for row in x])
+    return np.array([barrier.value(row) for row in x])  # anything with value(x)
 
 
 def check_family(name: str, family: Family) -> None:
