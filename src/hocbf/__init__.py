@@ -73,3 +73,13 @@ __all__ = [
     "rollout_batch",
     "simulate",
 ]
+
+
+def __getattr__(name: str):
+    """``hocbf.studies`` after a plain ``import hocbf`` (API: hocbf.studies.register_family),
+    imported on first use: it pulls in the scenario modules, which most users never need."""
+    if name == "studies":
+        import importlib
+
+        return importlib.import_module("hocbf.studies")
+    raise AttributeError(f"module 'hocbf' has no attribute {name!r}")

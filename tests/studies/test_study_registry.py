@@ -284,3 +284,13 @@ def test_a_family_registered_in_a_script_reaches_spawned_workers(tmp_path):
     with StudyStore.open(tmp_path / "s.sqlite") as store:
         pids = {r["worker"].split(":")[1] for r in store.rows()}
     assert driver not in pids  # the rows were run by the spawned workers
+
+
+def test_hocbf_studies_is_reachable_from_a_plain_import_hocbf():
+    from user_family_cases import cli_env
+
+    code = "import hocbf; print(hocbf.studies.register_family.__name__)"
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=cli_env(), capture_output=True, text=True, timeout=60
+    )
+    assert done.stdout.strip() == "register_family", done.stderr
