@@ -66,21 +66,20 @@ def test_a_database_with_corrupted_pages_is_refused_for_run_and_summary(tmp_path
 
 @pytest.fixture
 def read_only(monkeypatch, tmp_path):
-    """Makes the study database read-only (root ignores file modes: open it read-only)."""
+    """Makes the study database and its folder read-only (root ignores file modes, so
+    there the permission check sees the file as read-only)."""
     import os
 
-    real = store_module._connect
-
-    def connect_read_only(path):
-        return sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
-
     def apply(db):
+        db.chmod(0o444)
+        db.parent.chmod(0o555)
         if os.geteuid() == 0:
-            monkeypatch.setattr(store_module, "_connect", connect_read_only)
-        else:
-            db.chmod(0o444)
-            db.parent.chmod(0o555)
-            monkeypatch.setattr(store_module, "_connect", real)
+            real = os.access
+            monkeypatch.setattr(
+                store_module.os,
+                "access",
+                lambda p, mode: False if str(p) == str(db) and mode == os.W_OK else real(p, mode),
+            )
 
     yield apply
     tmp_path.chmod(0o755)

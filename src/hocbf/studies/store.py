@@ -21,6 +21,7 @@ import contextlib
 import datetime
 import json
 import math
+import os
 import sqlite3
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -190,6 +191,12 @@ class StudyStore:
 def _connect(path: Path) -> sqlite3.Connection:
     try:
         conn = sqlite3.connect(path, timeout=30.0)
+        if path.exists() and not os.access(path, os.W_OK):
+            # a read-only file: in WAL mode even reading needs its -shm beside it, which a
+            # read-only folder cannot hold; read it as immutable (writes then fail clearly)
+            conn.close()
+            uri = f"{path.resolve().as_uri()}?mode=ro&immutable=1"
+            conn = sqlite3.connect(uri, uri=True, timeout=30.0)
     except sqlite3.Error as err:
         raise StudyDatabaseError(f"{path}: cannot open as a database: {err}") from None
     return conn
