@@ -185,3 +185,22 @@ def test_a_row_another_run_wrote_first_is_skipped_when_equal(tmp_path):
         with pytest.raises(StudyDatabaseError, match="with other values"):
             store.insert({**fake_row(0), "min_b": -1.0})
         assert store.count() == 1
+
+
+def test_a_read_only_database_with_rows_still_in_its_wal_shows_them(tmp_path, monkeypatch):
+    import os
+
+    db = tmp_path / "w.sqlite"
+    writer = StudyStore.for_spec(db, parse_spec(SPEC))  # kept open: its rows stay in the WAL
+    try:
+        for i in range(5):
+            writer.insert(fake_row(i))
+        assert (tmp_path / "w.sqlite-wal").stat().st_size > 0
+        real = os.access
+        monkeypatch.setattr(
+            store_module.os, "access", lambda p, m: False if str(p) == str(db) else real(p, m)
+        )
+        with StudyStore.open(db) as reader:  # read-only: must not open it as immutable
+            assert reader.count() == 5
+    finally:
+        writer.close()

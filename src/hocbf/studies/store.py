@@ -192,14 +192,31 @@ def _connect(path: Path) -> sqlite3.Connection:
     try:
         conn = sqlite3.connect(path, timeout=30.0)
         if path.exists() and not os.access(path, os.W_OK):
-            # a read-only file: in WAL mode even reading needs its -shm beside it, which a
-            # read-only folder cannot hold; read it as immutable (writes then fail clearly)
             conn.close()
-            uri = f"{path.resolve().as_uri()}?mode=ro&immutable=1"
-            conn = sqlite3.connect(uri, uri=True, timeout=30.0)
+            conn = _connect_read_only(path)
     except sqlite3.Error as err:
         raise StudyDatabaseError(f"{path}: cannot open as a database: {err}") from None
     return conn
+
+
+def _connect_read_only(path: Path) -> sqlite3.Connection:
+    """A file this process cannot write. In WAL mode even reading needs a ``-shm`` file
+    beside it, which a read-only folder cannot hold: read it as immutable, unless rows
+    still wait in its ``-wal`` file (immutable would not see them: say so instead)."""
+    wal = path.with_name(path.name + "-wal")
+    if wal.exists() and wal.stat().st_size > 0:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+        try:
+            conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        except sqlite3.DatabaseError:
+            conn.close()
+            raise StudyDatabaseError(
+                f"{path}: read-only, and rows still wait in {wal.name}, which cannot be read "
+                "without write access; make the file and its folder writable once (any "
+                "`hocbf study --summary` then folds them in), or copy all three files"
+            ) from None
+        return conn
+    return sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro&immutable=1", uri=True)
 
 
 @contextlib.contextmanager
