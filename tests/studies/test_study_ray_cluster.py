@@ -49,9 +49,9 @@ def rows(db):
         return store.rows()
 
 
-def test_rows_equal_the_local_backends_when_a_node_dies_mid_study(tmp_path, cluster, monkeypatch):
-    import unicycle_family  # noqa: F401  (the local reference run registers it here)
-
+def test_rows_equal_the_local_backends_when_a_node_dies_mid_study(
+    tmp_path, cluster, monkeypatch, unicycle
+):
     made, workers = cluster
     spec = parse_spec({**UNICYCLE, "n_rollouts": 5})
     total = spec.n_rollouts * len(spec.methods)

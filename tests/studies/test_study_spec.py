@@ -24,7 +24,8 @@ def params(**parameters):
     return spec(parameters=parameters)
 
 
-def test_every_shipped_spec_parses():
+def test_every_shipped_spec_parses(unicycle):
+    # studies/unicycle.toml names the example's user family: registered by the fixture
     paths = sorted((ROOT / "studies").glob("*.toml"))
     assert paths
     for path in paths:

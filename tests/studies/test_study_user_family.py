@@ -34,9 +34,9 @@ def study(spec, db, log, workers=2) -> subprocess.Popen:
         return subprocess.Popen(cmd, env=cli_env(), stdout=out, stderr=out, start_new_session=True)
 
 
-def test_unicycle_study_killed_and_resumed_via_plugin_equals_an_uninterrupted_run(tmp_path):
-    import unicycle_family  # noqa: F401  (registers "unicycle" here, for the reference run)
-
+def test_unicycle_study_killed_and_resumed_via_plugin_equals_an_uninterrupted_run(
+    tmp_path, unicycle
+):
     spec_path, db, log = tmp_path / "u.toml", tmp_path / "u.sqlite", tmp_path / "log"
     spec_path.write_text(toml_text(UNICYCLE))
     spec = load_spec(spec_path)
