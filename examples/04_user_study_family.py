@@ -1,6 +1,6 @@
 """A study of your own system: a dynamic unicycle family run by `hocbf study --plugin`.
 
-The family lives in examples/unicycle_family.py (about 60 lines: system, barriers,
+The family lives in examples/unicycle_family.py (63 lines of code: system, barriers,
 filters, nominal controller and x0 from one input set). This script runs the spec
 studies/unicycle.toml through the command line with `--plugin unicycle_family`, writes the
 study summary (tables, rates.png, min_b.png), and plots the paths of three rollouts
@@ -37,7 +37,7 @@ def hocbf_cli(*args: str) -> None:
 def plot_paths(db: Path, out: Path) -> Path:
     """Paths of the first three rollouts, each with the hocbf filter and without."""
     sys.path.insert(0, str(HERE))
-    import unicycle_family  # noqa: F401  (registers "unicycle" in this process too)
+    import unicycle_family  # registers "unicycle" in this process too
 
     family = hocbf.studies.get_family("unicycle")
     with StudyStore.open(db) as store:
@@ -55,9 +55,8 @@ def plot_paths(db: Path, out: Path) -> Path:
                 duration=setup.duration,
             )
             ax.plot(traj.x[:, 0], traj.x[:, 1], style, label=f"#{row['rollout_index']} {method}")
-        for barrier in setup.barriers:  # the discs of this rollout (centres differ per row)
-            c, r = barrier_disc(row["inputs"], barrier.name)
-            ax.add_patch(plt.Circle(c, r, color="tab:red", alpha=0.15))
+        for centre in unicycle_family.disc_centres(row["inputs"]):  # this rollout's discs
+            ax.add_patch(plt.Circle(centre, row["inputs"]["radius"], color="tab:red", alpha=0.15))
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -66,12 +65,6 @@ def plot_paths(db: Path, out: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
-
-
-def barrier_disc(inputs: dict, name: str) -> tuple[tuple[float, float], float]:
-    import unicycle_family
-
-    return unicycle_family.disc_centres(inputs)[int(name[-1]) - 1], inputs["radius"]
 
 
 def main(out: Path) -> None:
