@@ -10,9 +10,10 @@ FeasibilityGuaranteedFilter), with gravity in the dynamics, under torque limits 
 of the URDF's efforts (34.8 N m and 4.8 N m). Figures: joint torques against their
 limits, b(t), b_F(t) and k_F(t).
 
-Needs the extra hocbf[urdf]. Runs in a few seconds (CasADi's VM, no C compile).
+Needs the extra hocbf[urdf]. Runs in about 10 s (CasADi's VM, no C compile); --animate
+adds a 3-D animation of both runs (GIF, about 20 s more).
 
-    python examples/05_urdf_arm.py [--out DIR]
+    python examples/05_urdf_arm.py [--out DIR] [--animate]
 """
 
 import argparse
@@ -44,7 +45,42 @@ def reference(t: float) -> tuple[np.ndarray, np.ndarray]:
     return Q_A + w * (Q_B - Q_A), wd * (Q_B - Q_A)
 
 
-def main(out: Path) -> None:
+CHAIN = [f"panda_link{i}" for i in range(9)] + ["panda_tcp"]
+
+
+def animate(robot, runs, center, out: Path) -> None:
+    """3-D stick figures of both runs (link origins) and the sphere, every 50 ms."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    fig = plt.figure(figsize=(5, 5))
+    ax = fig.add_subplot(projection="3d")
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+    ax.plot_wireframe(
+        center[0] + RADIUS * np.cos(u) * np.sin(v),
+        center[1] + RADIUS * np.sin(u) * np.sin(v),
+        center[2] + RADIUS * np.cos(v),
+        color="tab:red",
+        lw=0.4,
+    )
+    lines = {k: ax.plot([], [], [], "o-", ms=3, label=k)[0] for k in runs}
+    ax.set(xlim=(-0.2, 0.8), ylim=(-0.5, 0.5), zlim=(0.0, 1.0), xlabel="x [m]", ylabel="y [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    steps = range(0, len(next(iter(runs.values())).t), 50)
+
+    def draw(k):
+        for label, tr in runs.items():
+            pts = np.array([robot.frame_position(f, tr.x[k, :7]) for f in CHAIN])
+            lines[label].set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        ax.set_title(f"t = {k * DT:.2f} s")
+        return list(lines.values())
+
+    FuncAnimation(fig, draw, frames=steps).save(
+        out / "05_urdf_arm.gif", writer=PillowWriter(fps=20)
+    )
+    print(f"wrote {out / '05_urdf_arm.gif'}")
+
+
+def main(out: Path, with_animation: bool = False) -> None:
     robot = Manipulator.from_urdf(URDF)
     system = robot.system
     lo, hi = (0.4 * v for v in robot.bounds.at(0.0))
@@ -105,9 +141,13 @@ def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(out / "05_urdf_arm.png", dpi=110)
     print(f"wrote {out / '05_urdf_arm.png'}")
+    if with_animation:
+        animate(robot, runs, center, out)
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/examples"))
-    main(parser.parse_args().out)
+    parser.add_argument("--animate", action="store_true", help="also write a 3-D GIF")
+    args = parser.parse_args()
+    main(args.out, args.animate)
