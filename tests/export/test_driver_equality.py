@@ -91,18 +91,21 @@ def test_single_input_filter(tmp_path):
     np.testing.assert_allclose(result.u[ok], u_ref[ok], rtol=0, atol=1e-12)
 
 
-def test_mx_step_function_exports_the_same(tmp_path):
-    """A step written in MX (here: calling the SX step) gives the same driver output."""
+def test_mx_step_function_exports_the_same(tmp_path, di_export):
+    """A step written in MX (here: calling the SX step) exports to the same C results as
+    the SX step itself (same DAQP on both sides), with Python's statuses."""
     import casadi as ca
-    from export_standins import double_integrator
 
     from hocbf.export import build, export_c
 
-    standin = double_integrator()
+    standin, sx_export = di_export
     sx = standin.step
     args = [ca.MX.sym(sx.name_in(i), sx.size1_in(i)) for i in range(sx.n_in())]
     mx = ca.Function("di_mx", args, sx.call(args))
     export = export_c(mx, tmp_path, "mx_filter", **standin.export_kwargs())
     build(export)
-    standin.step = mx
-    _compare(standin, export, di_rows(2000, seed=22))
+    rows = di_rows(2000, seed=22)
+    got, want = run_driver(export, rows), run_driver(sx_export, rows)
+    np.testing.assert_array_equal(got.status, want.status)
+    np.testing.assert_allclose(got.u, want.u, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(got.status, reference_rows(standin, rows)[1])

@@ -147,7 +147,8 @@ def _peak_and_final(n_steps):
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    final = sum(a.nbytes for a in traj.info.values()) + traj.x.nbytes + traj.u.nbytes * 2
+    arrays = (traj.t, traj.x, traj.u, traj.u_nom, traj.status, *traj.info.values())
+    final = sum(a.nbytes for a in arrays)  # every array the Trajectory keeps
     return peak, final
 
 

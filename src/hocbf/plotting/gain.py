@@ -21,16 +21,17 @@ SYMLOG_RATIO = 50.0  # k_F is drawn on a symlog scale when max(k_F) > this * med
 
 
 def info_bool(info: dict, key: str, n: int) -> np.ndarray | None:
-    """``info[key]`` as an (n,) bool mask (NaN and missing steps are False), or None."""
+    """``info[key]`` as an (n,) bool mask (NaN and missing steps are False; a per-barrier
+    (n, N) entry is True where any barrier's is), or None."""
     if key not in info:
         return None
-    raw = np.asarray(info[key])
+    raw = np.asarray(info[key]).reshape(n, -1)
     if raw.dtype == bool:
-        return raw.reshape(n)
+        return raw.any(axis=1)
     if raw.dtype.kind in "fiu":
-        values = raw.astype(float).reshape(n)
-        return np.isfinite(values) & (values != 0)
-    return np.array([str(v).lower() in ("true", "1") for v in raw.reshape(n)], dtype=bool)
+        values = raw.astype(float)
+        return (np.isfinite(values) & (values != 0)).any(axis=1)
+    return np.array([any(str(v).lower() in ("true", "1") for v in row) for row in raw], dtype=bool)
 
 
 def plot_gain(run: RunResult, axes: Sequence[Axes] | None = None) -> Figure:
@@ -118,7 +119,10 @@ def _draw_signal(
     active: np.ndarray | None,
     run: RunResult,
 ) -> None:
-    y = y.reshape(len(t), -1)[:, 0] if y.ndim > 1 else y
+    if y.ndim > 1:  # per barrier: a Type-2 run has one finite column, the active filter's
+        y = y.reshape(len(t), -1)
+        finite = np.isfinite(y)
+        y = np.where(finite.any(axis=1), y[np.arange(len(t)), np.argmax(finite, axis=1)], np.nan)
     if active is None:
         ax.plot(t, y, color=method_style(run.method).color, lw=1.4, gid=key)
         return

@@ -48,7 +48,8 @@ def run_metrics(
         "min_psi1": psi1.min(axis=0).tolist(),
         "infeasible_qps": int(infeasible.sum()),
         "fallback_steps": int(np.sum(fallback == 1)) if fallback is not None else 0,
-        "remark2_steps": int(np.sum(remark2 == 1)) if remark2 is not None else 0,
+        # steps where Remark 2 fired for any barrier (a Type-2 run reports each barrier's)
+        "remark2_steps": _steps_with(remark2),
         **{name: _optional(info.get(key), how) for name, (key, how) in OPTIONAL_METRICS.items()},
         "max_abs_u": float(np.abs(traj.u).max()),
         "rms_tracking_error": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
@@ -58,11 +59,18 @@ def run_metrics(
     }
 
 
+def _steps_with(flags: np.ndarray | None) -> int:
+    if flags is None:
+        return 0
+    flags = np.asarray(flags)
+    return int(np.any(flags.reshape(len(flags), -1) == 1, axis=1).sum())
+
+
 def _optional(values: np.ndarray | None, how: str) -> float | int | None:
     if values is None:
         return None
     if how == "count":
-        return int(np.sum(values == 1))
+        return _steps_with(values)
     finite = values[np.isfinite(values)]
     if not finite.size:
         return None

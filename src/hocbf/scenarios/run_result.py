@@ -61,7 +61,7 @@ def infeasible_steps(traj: Trajectory) -> np.ndarray:
     if joint is not None:
         mask |= np.array(
             [
-                s is QPStatus.OVERLAP and j == "INFEASIBLE"
+                s is QPStatus.OVERLAP and j is QPStatus.INFEASIBLE
                 for s, j in zip(status, joint, strict=True)
             ],
             dtype=bool,
