@@ -27,11 +27,15 @@ from hocbf.bench.problems import Problem
 from hocbf.bench.report import print_report
 from hocbf.bench.timing import machine, summary_us, time_calls
 
-# The targets of issue 6, checked on the rows named here.
+# The targets of issues 6 and 10, checked on the rows named here.
 TARGETS = (
     ("arm1", "feasibility", "median_us", 10.0),
     ("arm1", "feasibility", "p99_us", 30.0),
+    ("arm2", "type2", "median_us", 15.0),
+    ("arm2", "type2", "p99_us", 40.0),
 )
+# Issue 10: the arm's QP (55) step at most this many times the bare daqp.solve call.
+DAQP_RATIO_TARGET = 1.5
 
 
 def run_bench(
@@ -61,7 +65,8 @@ def run_bench(
     }
     result["rounds"] = 1 if quick else 5
     result["cases"], result["skipped"] = _run_cases(cases or CASES, problems, result["rounds"])
-    result["targets"] = _targets(result["cases"])
+    result["targets"] = _targets(result["cases"]) + _daqp_ratio_target(result["cases"])
+    result["export"] = _export_row(problems["arm1"], quick)
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
     result["scaling"] = {
@@ -83,6 +88,34 @@ def run_bench(
     if json_path is not None:
         Path(json_path).write_text(json.dumps(result, indent=2, default=_jsonable))
     return result
+
+
+def _daqp_ratio_target(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """arm QP (55) median against DAQP_RATIO_TARGET x the bare daqp.solve median."""
+    by = {(r["problem_key"], r["filter"], r["implementation"]): r for r in rows}
+    step = by.get(("arm1", "feasibility", HOCBF_IMPL))
+    raw = by.get(("arm1", "feasibility", "daqp.solve only"))
+    if step is None or raw is None:
+        return []
+    limit = DAQP_RATIO_TARGET * raw["median_us"]
+    return [{
+        "case": f"arm1 feasibility hocbf <= {DAQP_RATIO_TARGET}x daqp.solve",
+        "statistic": "median_us", "value_us": step["median_us"], "limit_us": limit,
+        "met": bool(step["median_us"] <= limit),
+    }]  # fmt: skip
+
+
+def _export_row(problem: Problem, quick: bool) -> dict[str, Any]:
+    """The arm's QP (55) as exported C beside flt.solve on the same states (issue 13)."""
+    from hocbf.bench.cases import feasibility
+    from hocbf.export import time_filter_export
+
+    rows = np.array([np.concatenate([[t], x, u]) for t, x, u in problem.samples])
+    try:
+        return {"problem": problem.name, **time_filter_export(
+            feasibility(problem), rows, repeat=3 if quick else 20)}  # fmt: skip
+    except Exception as err:  # no compiler or make here: reported, not fatal
+        return {"problem": problem.name, "error": f"{type(err).__name__}: {err}"}
 
 
 def _run_cases(
@@ -186,18 +219,22 @@ def _largest_difference(a: list[np.ndarray | None], b: list[np.ndarray | None]) 
 ROLLOUT_TARGET_US = 5.0  # issue 6: compiled case-1 closed loop, per step
 
 
+# Issue 10: the compiled rollout with the plain filter (QP 13) on the arm.
+ROLLOUT_PLAIN_TARGET_US = 2.5
+
+
 def _rollout_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [
-        {
-            "case": "arm case 1 / hocbf.rollout (compiled loop reused)",
-            "statistic": "per_step_us",
-            "value_us": r["per_step_us"],
-            "limit_us": ROLLOUT_TARGET_US,
-            "met": r["per_step_us"] < ROLLOUT_TARGET_US,
-        }
-        for r in rows
-        if r["rollout"] == "hocbf.rollout"
-    ]
+    out = []
+    for r in rows:
+        if r["rollout"] != "hocbf.rollout":
+            continue
+        limit = ROLLOUT_TARGET_US if r["method"] == "proposed" else ROLLOUT_PLAIN_TARGET_US
+        out.append({
+            "case": f"arm case 1 / hocbf.rollout {r['method']} (compiled loop reused)",
+            "statistic": "per_step_us", "value_us": r["per_step_us"], "limit_us": limit,
+            "met": r["per_step_us"] < limit,
+        })  # fmt: skip
+    return out
 
 
 def _targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -154,6 +154,27 @@ def baseline(name: str) -> Callable[[Problem], Step]:
     return build
 
 
+def raw_daqp(p: Problem) -> Step:
+    """``daqp.solve`` alone on the feasibility filter's QP of each sample (built beforehand):
+    the solver call the filter step is compared with (issue 10: at most 1.5x)."""
+    import daqp
+
+    flt = feasibility(p)
+    data = {}
+    for t, x, u_nom in p.samples:
+        qp = flt.build_qp(t, x, u_nom)
+        k = qp.A.shape[0]
+        data[id(x)] = (qp.H, qp.q, np.ascontiguousarray(qp.A), np.concatenate([qp.upper,
+                       np.full(k, np.inf)]), np.concatenate([qp.lower, qp.c]),
+                       np.zeros(qp.n + k, dtype=np.intc))  # fmt: skip
+
+    def run(t: float, x: np.ndarray, u_nom: np.ndarray):
+        z, _, flag, _ = daqp.solve(*data[id(x)])
+        return z if flag > 0 else None
+
+    return run
+
+
 def _hocbf(make: Callable[[Problem], object]) -> Callable[[Problem], Step]:
     return lambda p: make(p).solve  # type: ignore[attr-defined]
 
@@ -169,6 +190,8 @@ CASES: list[Case] = [
     Case("arm1", "feasibility", HOCBF_IMPL, _hocbf(feasibility)),
     Case("arm2", "plain", HOCBF_IMPL, _hocbf(plain)),
     Case("arm2", "type2", HOCBF_IMPL, _hocbf(type2)),
+    # the solver call alone, on the same QPs
+    Case("arm1", "feasibility", "daqp.solve only", raw_daqp),
     # the general path (what every step cost before the compiled path)
     Case("di1", "plain", GENERAL_IMPL, general_plain),
     Case("di1", "feasibility", GENERAL_IMPL, general_feasibility),

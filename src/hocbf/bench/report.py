@@ -9,6 +9,15 @@ def _num(value: Any, fmt: str = "{:.1f}") -> str:
     return "-" if value is None else fmt.format(value)
 
 
+def _us(ns: Any) -> Any:
+    return None if ns is None else ns / 1e3
+
+
+def _code_kb(ex: dict[str, Any]) -> str:
+    size = ex.get("code_bytes")
+    return "code size -" if size is None else f"generated code {size / 1e3:.0f} kB"
+
+
 def print_report(result: dict[str, Any], out: TextIO) -> None:
     m = result["machine"]
     w = out.write
@@ -41,6 +50,18 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             f"  {t['case']}: {t['statistic']} = {t['value_us']:.1f} us "
             f"(target < {t['limit_us']:.0f} us): {verdict}\n"
         )
+    ex = result.get("export")
+    if ex:
+        if "error" in ex:
+            w(f"\nexported C ({ex['problem']}): FAILED ({ex['error']})\n")
+        else:
+            w(
+                f"\nexported C ({ex['problem']}, QP 55): median "
+                f"{ex['export_median_ns'] / 1e3:.2f} us, "
+                f"p99 {ex['export_p99_ns'] / 1e3:.2f} us; Python flt.solve on the same states "
+                f"median {_num(_us(ex.get('python_median_ns')), '{:.2f}')} us; "
+                f"{_code_kb(ex)}\n"
+            )
     w("\nclosed loop (arm, case 1):\n")
     for r in result["rollout"]:
         extra = f", filter median {r['filter_median_us']:.1f} us" if "filter_median_us" in r else ""

@@ -121,6 +121,7 @@ def rollout_per_step(duration: float) -> list[dict[str, Any]]:
     rollout = getattr(hocbf, "rollout", None)
     if rollout is not None:
         runs.append(("hocbf.rollout", rollout, "proposed"))
+        runs.append(("hocbf.rollout", rollout, "no_feasibility_constraint"))  # issue 10
     rows = []
     for name, loop, method in runs:
         flt, controller = sc.safety_filter(method), sc.controller()

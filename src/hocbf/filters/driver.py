@@ -79,9 +79,13 @@ class StepDriver:
             self.p[:] = p
         self.fn.evaluate()
         if self.flags[1] < 0.5:
-            for buffer, what in ((self.x, "x"), (self.u_nom, "u_nom")):
-                if not np.isfinite(buffer).all():
-                    raise NonFiniteInputError(f"{what} must be finite, got {buffer.tolist()}")
+            self.check_inputs()
+
+    def check_inputs(self) -> None:
+        """NonFiniteInputError if x or u_nom holds NaN or inf (after a non-finite step)."""
+        for buffer, what in ((self.x, "x"), (self.u_nom, "u_nom")):
+            if not np.isfinite(buffer).all():
+                raise NonFiniteInputError(f"{what} must be finite, got {buffer.tolist()}")
 
     def solve(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None,
               policy: OnInfeasible) -> FilterResult:  # fmt: skip
