@@ -64,7 +64,7 @@ def test_a_nan_point_is_never_accepted(monkeypatch):
     assert prepared.solution().status is QPStatus.FAILED
 
 
-@pytest.mark.skipif(daqp_direct._library() is None, reason="direct DAQP call not available")
+@pytest.mark.skipif(daqp_direct.direct_library() is None, reason="direct DAQP call not available")
 def test_direct_call_matches_daqp_solve_on_random_problems():
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -85,12 +85,12 @@ def test_direct_call_matches_daqp_solve_on_random_problems():
 
 def test_direct_call_can_be_switched_off(monkeypatch):
     monkeypatch.setenv("HOCBF_DAQP_DIRECT", "0")
-    daqp_direct._library.cache_clear()
+    daqp_direct.direct_library.cache_clear()
     try:
         assert daqp_direct.direct_solver(*([None] * 7)) is None
     finally:
         monkeypatch.delenv("HOCBF_DAQP_DIRECT")
-        daqp_direct._library.cache_clear()
+        daqp_direct.direct_library.cache_clear()
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 6])

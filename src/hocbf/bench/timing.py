@@ -54,7 +54,7 @@ def _version(package: str) -> str:
 def machine() -> dict[str, Any]:
     """CPU, cores, load, Python and the versions of the packages on the hot path."""
     from hocbf.core.compiled import find_compiler
-    from hocbf.qp.daqp_direct import _library
+    from hocbf.qp.daqp_direct import direct_library
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -78,5 +78,5 @@ def machine() -> dict[str, Any]:
         "cvxpy": _version("cvxpy"),
         "quadprog": _version("quadprog"),
         "c_compiler": find_compiler() or "none (CasADi virtual machine)",
-        "daqp_direct_call": _library() is not None,
+        "daqp_direct_call": direct_library() is not None,
     }

@@ -79,7 +79,7 @@ SOLVERS: tuple[str, ...] = tuple(_MODULES)
 """Every backend name :func:`hocbf.qp.solve_qp` accepts, installed or not."""
 
 
-def _load(solver: str) -> ModuleType:
+def load_backend(solver: str) -> ModuleType:
     """Import a backend's module, or raise SolverNotInstalledError with the pip hint."""
     module_name, hint = _MODULES[solver]
     # sys.modules lookup first: the daqp path runs at 1 kHz and import_module costs ~1 us.
@@ -100,7 +100,7 @@ def available_solvers() -> list[str]:
     names = []
     for name in SOLVERS:
         try:
-            _load(name)
+            load_backend(name)
         except SolverNotInstalledError:
             continue
         names.append(name)
@@ -139,7 +139,7 @@ def solve_daqp(qp: QP, primal_tol: float | None = None) -> RawResult:
             equal to PRIMAL_TOL). Tighter values are used where a point must sit inside
             the box to round-off (:func:`hocbf.qp.closest_least_violation`).
     """
-    daqp = _load("daqp")
+    daqp = load_backend("daqp")
     n, k = qp.A.shape[1], qp.A.shape[0]
     sense = _DAQP_SENSE.get(n + k)
     if sense is None:
@@ -233,7 +233,7 @@ def solve_quadprog(qp: QP) -> RawResult:
     by their scales, and zero rows are not passed (``0 >= c_i`` is decided here: with
     ``c_i > 0`` the claim is INFEASIBLE, which :func:`hocbf.qp.solve_qp` certifies).
     """
-    quadprog = _load("quadprog")
+    quadprog = load_backend("quadprog")
     reason = quadprog_precondition(qp)
     if reason is not None:
         return RawResult(None, RawFlag.ERROR, None, f"quadprog not called: {reason}")
@@ -273,7 +273,7 @@ _OSQP_INFEASIBLE = ("primal infeasible", "primal infeasible inaccurate")
 
 def solve_osqp(qp: QP) -> RawResult:
     """OSQP adapter: ``l <= [A; I] u <= u`` in sparse upper-triangular format."""
-    osqp = _load("osqp")
+    osqp = load_backend("osqp")
     from scipy import sparse  # scipy is a requirement; deferred with the backend
 
     P = sparse.triu(qp.H, format="csc")
@@ -303,7 +303,7 @@ def solve_osqp(qp: QP) -> RawResult:
 
 def solve_clarabel(qp: QP) -> RawResult:
     """Clarabel adapter: ``G u + s = h, s >= 0`` with ``G = [-A; I; -I]``."""
-    clarabel = _load("clarabel")
+    clarabel = load_backend("clarabel")
     from scipy import sparse
 
     eye = np.eye(qp.n)

@@ -106,7 +106,7 @@ class DirectDaqp:
 
 
 @functools.cache
-def _library() -> ctypes.CDLL | None:
+def direct_library() -> ctypes.CDLL | None:
     if os.environ.get("HOCBF_DAQP_DIRECT", "1") == "0":
         return None
     try:
@@ -139,5 +139,5 @@ def _probe(lib: ctypes.CDLL, daqp) -> bool:
 
 def direct_solver(H, f, A, bupper, blower, sense, x) -> DirectDaqp | None:
     """A :class:`DirectDaqp` on these arrays, or None when the direct call is not safe."""
-    lib = _library()
+    lib = direct_library()
     return None if lib is None else DirectDaqp(lib, H, f, A, bupper, blower, sense, x)

@@ -27,7 +27,7 @@ import numpy as np
 
 from hocbf.core.compiled import CompiledFunction
 from hocbf.errors import DimensionError
-from hocbf.qp.backends import _load, daqp_result
+from hocbf.qp.backends import daqp_result, load_backend
 from hocbf.qp.daqp_direct import direct_solver
 from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPSolution, QPStatus
 from hocbf.qp.solve import OPTIMAL_REASON, verify
@@ -83,7 +83,7 @@ class PreparedQP:
         self.residual = math.nan
         # DAQP copies sense into its own workspace, so one zero array serves every call.
         self._sense = np.zeros(n + k, dtype=np.intc)
-        self._daqp = _load("daqp")
+        self._daqp = load_backend("daqp")
         # DAQP reads the scaled rows; the direct call writes the point straight into the
         # residual check's input.
         self._A_scaled = a_scaled.reshape(k, n)
