@@ -285,7 +285,7 @@ def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
         return least_violation(qp) if u_lv is None else (u_lv, s_lv)
     u = _into_box(qp, raw.u, "relaxed QP")
     s = _row_violation(qp, u, scale)
-    if s > s_lv + PRIMAL_TOL:
+    if s > s_lv + PRIMAL_TOL * max(1.0, s_lv):  # relative: violations can be huge
         log.warning("relaxed QP point violates by %.3e > LP %.3e; using the LP point", s, s_lv)
         return least_violation(qp) if u_lv is None else (u_lv, s_lv)
     return u, s

@@ -1,0 +1,17 @@
+"""Filters at states of extreme scale never answer a violated OPTIMAL or leave the box."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+from fuzz_filters import run  # noqa: E402
+
+
+def test_extreme_states_give_no_wrong_optimal_and_no_input_outside_the_box():
+    counts = run(200, seed=1)
+    for name, c in counts.items():
+        assert c["OPTIMAL violating a row"] == 0, name
+        assert c["outside the box"] == 0, name
+        assert sum(c.values()) == 200, name
+    assert counts["plain"]["OPTIMAL"] > 150  # the sample is mostly solvable, not all errors
