@@ -96,3 +96,9 @@ class TrajectoryFileError(HocbfError, ValueError):
 class SettingError(HocbfError, ValueError):
     """A setting has the right type but is out of range (NaN, negative, zero where > 0 is
     required): the message names it and the range expected."""
+
+
+class MismatchError(HocbfError, ValueError):
+    """Parts of a closed loop that do not belong together (a filter built for another
+    system, a controller whose output size is not the system's n_controls): the message
+    names both parts."""

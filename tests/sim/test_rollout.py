@@ -6,6 +6,7 @@ import pytest
 
 import hocbf
 from hocbf import NotCompilableError, QPStatus, rollout, rollout_batch, simulate
+from hocbf.controllers import PID
 from hocbf.filters.type2_filter import symbolic_activation
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
 from hocbf.scenarios.registry import get_scenario
@@ -105,10 +106,11 @@ def test_python_callable_controller_is_refused_with_the_protocol_named():
 def test_non_daqp_filter_is_refused():
     sys = double_integrator(1)
     bar = hocbf.HOCBF(sys, lambda x: 1.0 - x[0], [hocbf.Linear(1.0), hocbf.Linear(1.0)])
-    flt = hocbf.HOCBFFilter(sys, bar, hocbf.InputBounds([-1.0], [1.0]), solver="quadprog")
-    sc = get_scenario("case1")
+    bounds = hocbf.InputBounds([-1.0], [1.0])
+    flt = hocbf.HOCBFFilter(sys, bar, bounds, solver="quadprog")
+    pid = PID(lambda t: (np.ones(1), np.zeros(1)), [1.0], [0.0], [1.0], bounds)
     with pytest.raises(NotCompilableError, match="solver='quadprog'"):
-        rollout(sys, sc.controller(), flt, x0=[0.0, 0.0], dt=0.01, duration=0.1)
+        rollout(sys, pid, flt, x0=[0.0, 0.0], dt=0.01, duration=0.1)
 
 
 def test_activation_without_symbolic_form_is_refused_and_kinetic_energy_compiles():

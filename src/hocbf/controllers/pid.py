@@ -98,5 +98,16 @@ class PID:
         u = ca.fmin(ca.fmax(raw, lo), hi)
         return u, z + ca.if_else(winding, 0.0, e) * dt
 
+    def cache_key(self) -> tuple:
+        """A hashable value equal for PIDs that compile to the same rollout step.
+
+        The step holds the gains and the joint count only: the reference and the input
+        box enter through :meth:`schedule`, which ``hocbf.rollout`` always takes from the
+        controller it is given. So two PIDs with equal gains share one compiled loop
+        whatever their reference and bounds (which are still followed exactly).
+        """
+        gains = tuple(k.tobytes() for k in (self.kp, self.ki, self.kd))
+        return ("PID", self.n, gains)
+
     def __repr__(self) -> str:
         return f"PID(kp={self.kp.tolist()}, ki={self.ki.tolist()}, kd={self.kd.tolist()})"

@@ -168,14 +168,24 @@ class CompiledStep:
         self, t: np.ndarray, p: np.ndarray | None = None, s: np.ndarray | None = None
     ) -> np.ndarray:
         """(N, w) per-step inputs at times t (N,): controller schedule, then (with a
-        filter) box, box rates, t, the filter's parameters p and live settings s."""
-        blocks = [np.asarray(self.controller.schedule(t), dtype=float).reshape(len(t), -1)]
+        filter) box, box rates, t, the filter's parameters and live settings.
+
+        p: the parameters, (n_p,) for every step or (N, n_p) one row per step; s: the
+        live settings (n_s,), the same at every step."""
+        N = len(t)
+        blocks = [np.asarray(self.controller.schedule(t), dtype=float).reshape(N, -1)]
         if self.step is not None:
             blocks.append(box_schedule(self.bounds, t))
             blocks.append(np.asarray(t, dtype=float).reshape(-1, 1))
-            for v in (p, s):
-                v = np.zeros(0) if v is None else np.asarray(v, dtype=float).reshape(-1)
-                blocks.append(np.broadcast_to(v, (len(t), v.size)))
+            n_p = self.step.n_params
+            P = np.zeros((N, 0)) if p is None else np.asarray(p, dtype=float)
+            if P.ndim == 1:
+                P = np.broadcast_to(P, (N, P.size))
+            if P.shape != (N, n_p):
+                raise ValueError(f"params need shape ({n_p},) or ({N}, {n_p}), got {P.shape}")
+            blocks.append(P)
+            v = np.zeros(0) if s is None else np.asarray(s, dtype=float).reshape(-1)
+            blocks.append(np.broadcast_to(v, (N, v.size)))
         return np.hstack(blocks)
 
 

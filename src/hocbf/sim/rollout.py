@@ -14,6 +14,7 @@ optimal decay) run compiled.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import threading
 import time
@@ -33,7 +34,14 @@ from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.qp import PRIMAL_TOL, QPStatus
 from hocbf.sim.compiled_step import CompiledStep, compile_step, jit_options
 from hocbf.sim.rollout_check import InfoTable, chunk_kkt_ok, chunk_residuals
-from hocbf.sim.simulate import StatefulController, rk4_step_function, run_metadata
+from hocbf.sim.simulate import (
+    StatefulController,
+    check_controller_output,
+    check_filter_system,
+    params_schedule,
+    rk4_step_function,
+    run_metadata,
+)
 from hocbf.sim.trajectory import Trajectory
 
 # Chunk lengths: after a step done in Python the next chunk is short (the next step is
@@ -73,20 +81,32 @@ def rollout(
             does); the filter any :class:`hocbf.SafetyFilter` with solver "daqp".
         compile: ``"auto"`` (JIT with gcc -O2 when a compiler is found, else CasADi's
             virtual machine), ``"jit"`` or ``"vm"``.
-        params: the filter's runtime parameters, constant over the run (see
-            :meth:`hocbf.SafetyFilter.solve`); its live settings are read at the start.
+        params: the filter's runtime parameters (see :meth:`hocbf.SafetyFilter.solve`):
+            None, one value for the whole run, or a callable ``t -> value`` of time only,
+            tabulated at the step times t_k into the per-step schedule (so the compiled
+            loop sees the same numbers ``simulate`` passes at those steps). The filter's
+            live settings are read at the start.
 
     Differences from ``simulate``: at compiled steps ``info["solver_reason"]`` says
     "compiled daqp ...", and ``info["solve_s"]`` is the chunk's wall time per step
     (controller, filter and RK4 together); ``metadata["rollout"]`` counts the steps done
     in Python and why, and records the JIT and build time.
 
+    Compiled loops are cached (8 entries) by system, filter, dt, compile mode and the
+    controller: by its ``cache_key()`` when it has one (``hocbf.controllers.PID`` and
+    ``Compilable`` do: a new but identical controller reuses the loop), else by identity
+    and attributes. The schedule (reference, bounds, params) always comes from the
+    controller and params passed in.
+
     Raises:
+        MismatchError: the filter is built for another system, or the controller's output
+            does not have n_controls entries (as ``simulate``).
         NotCompilableError: the controller, filter or a Type-2 activation has no symbolic
             form (the message names it and the protocol to implement).
         SimulationError, InfeasibleQPError: as ``simulate``.
     """
     policy, n_steps, x = _checked_run(system, x0, dt, duration, on_infeasible)
+    _check_loop(system, controller, safety_filter, x)
     compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
@@ -129,6 +149,7 @@ def rollout_batch(
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
     checked = [_checked_run(system, x0, dt, duration, on_infeasible) for x0 in x0s]
     policy, n_steps = checked[0][0], checked[0][1]
+    _check_loop(system, controller, safety_filter, checked[0][2])
     compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
@@ -197,14 +218,40 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
         in_batch = kept
 
 
+def _check_loop(
+    system: ControlAffineSystem, controller: Any, safety_filter: Any, x0: np.ndarray
+) -> None:
+    """simulate's checks: the filter's system, and the controller's output size at its
+    first call (t = 0, x0)."""
+    check_filter_system(system, safety_filter)
+    initial = getattr(controller, "initial_state", None)
+    output = getattr(controller, "output", None)
+    if initial is not None and output is not None:
+        raw = output(0.0, x0, np.asarray(initial(), dtype=float))
+    elif callable(controller):
+        raw = controller(0.0, x0)
+    else:
+        return  # compile_step names what is missing
+    check_controller_output(raw, system, controller)
+
+
 def _schedule(
     compiled: CompiledStep, safety_filter: Any, params: Any, t_grid: np.ndarray
 ) -> tuple[np.ndarray | None, np.ndarray]:
-    """The filter's parameter vector and the per-step schedule of the whole horizon."""
+    """The per-step parameter vectors (N, n_p) (None without parameters) and the
+    per-step schedule of the whole horizon (N, w); N = len(t_grid) - 1."""
+    t = t_grid[:-1]
     if safety_filter is None:
-        return None, compiled.schedule(t_grid[:-1])
-    p = safety_filter.param_vector(params)
-    return p, compiled.schedule(t_grid[:-1], p, safety_filter._settings.copy())
+        params_schedule(params, None)  # names the stray params, if any
+        return None, compiled.schedule(t)
+    at = params_schedule(params, safety_filter)
+    if at is None or not callable(params):
+        p = safety_filter.param_vector(params)
+        P = None if p is None else np.broadcast_to(p, (len(t), p.size))
+    else:  # time-only: tabulated at the step times, the values simulate passes there
+        rows = [safety_filter.param_vector(at(float(tk))) for tk in t]
+        P = None if rows[0] is None else np.array(rows)
+    return P, compiled.schedule(t, P, safety_filter._settings.copy())
 
 
 def _checked_run(
@@ -233,9 +280,16 @@ def _compiled(
         mode = CompileMode.VM if jit_options() is None else CompileMode.JIT
     objects = (system, controller, safety_filter)
     key = (*map(id, objects), *map(_fingerprint, objects), float(dt), mode)
+    cache_key = getattr(controller, "cache_key", None)
+    if callable(cache_key):  # identical controllers share a loop, whatever their id
+        key = (id(system), id(safety_filter), ("key", cache_key()), float(dt), mode)
     hit = _CACHE.get(key)
     if hit is not None:
-        return hit[1]
+        # the graph is shared; the schedule (reference, bounds) is this controller's
+        compiled = hit[1]
+        if compiled.controller is not controller:
+            compiled = dataclasses.replace(compiled, controller=controller)
+        return compiled
     compiled = compile_step(system, controller, safety_filter, dt, mode)
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
@@ -275,7 +329,7 @@ class _Run:
         params: np.ndarray | None = None,
     ) -> None:
         self.system, self.controller, self.filter = system, controller, safety_filter
-        self.params = params
+        self.params = params  # (N, n_p) per-step parameter vectors, or None
         self.compiled, self.policy = compiled, policy
         self.t, self.schedule = t_grid, schedule
         self.dt = float(t_grid[1])  # t_grid = arange(N + 1) * dt, so t_grid[1] is dt itself
@@ -374,9 +428,11 @@ class _Run:
         return False
 
     def _params_mapping(self) -> Any:
+        """The parameters of step k as ``solve`` takes them (None without parameters)."""
         if self.params is None:
             return None
-        return {b.name: self.params[b.start : b.start + b.size] for b in self.filter.step.params}
+        p = self.params[self.k]
+        return {b.name: p[b.start : b.start + b.size] for b in self.filter.step.params}
 
     def _qp_blocks(self, out: np.ndarray) -> dict[str, np.ndarray]:
         layout, step = self.compiled.layout, self.compiled.step

@@ -18,7 +18,13 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction
 from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
-from hocbf.errors import ArgumentTypeError, InfeasibleQPError, SettingError, SimulationError
+from hocbf.errors import (
+    ArgumentTypeError,
+    InfeasibleQPError,
+    MismatchError,
+    SettingError,
+    SimulationError,
+)
 from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.qp import QPStatus
 from hocbf.sim.info_table import InfoTable
@@ -27,6 +33,11 @@ from hocbf.sim.trajectory import Trajectory
 
 class SafetyFilter(Protocol):
     def solve(self, t: float, x: np.ndarray, u_nom: np.ndarray) -> FilterResult: ...
+
+
+#: Runtime parameters of a run: None, one value for the whole run (a mapping barrier
+#: name -> 1-D array, or a plain array), or a callable t [s] -> such a value.
+Params = Any
 
 
 @runtime_checkable
@@ -70,6 +81,7 @@ def simulate(
     duration: float = 10.0,
     on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
     progress: Callable[[int, int], None] | None = None,
+    params: Params = None,
 ) -> Trajectory:
     """Run the closed loop x' = f(x) + g(x) u for ``duration`` seconds in steps of ``dt``.
 
@@ -87,12 +99,18 @@ def simulate(
             ``"raise"`` stops with :class:`InfeasibleQPError` at the first certified
             infeasible QP.
         progress: optional callback (step, n_steps), called every 1 % of the run.
+        params: the filter's runtime parameters (see :meth:`hocbf.SafetyFilter.solve`):
+            None, one value held over the whole run, or a callable ``t -> value`` called
+            once per step at t_k (time only, so :func:`hocbf.rollout` can tabulate it; a
+            perception estimate that changes every step goes here).
 
     The returned trajectory's ``info`` holds the filter's per-step diagnostics (one
     preallocated column per key, see :mod:`hocbf.sim.info_table`) and ``"solve_s"``, the
     wall time of each ``safety_filter.solve`` call [s] (NaN unfiltered).
 
     Raises:
+        MismatchError: the filter is built for another system object, or the controller's
+            first output does not have the system's n_controls entries.
         SimulationError: the state or an input became NaN/inf (the step is named).
     """
     policy = OnInfeasible.parse(on_infeasible)
@@ -117,6 +135,8 @@ def simulate(
         )
     if progress is not None and not callable(progress):
         raise ArgumentTypeError(f"progress must be None or a callable, got {progress!r}")
+    check_filter_system(system, safety_filter)
+    params_at = params_schedule(params, safety_filter)
     n_steps = int(round(duration / dt))
     n, q = system.n_states, system.n_controls
     x = as_vector(x0, n, "x0").copy()
@@ -144,12 +164,17 @@ def simulate(
     for k in range(n_steps):
         t = float(t_grid[k])
         raw = controller.output(t, x, z) if stateful else controller(t, x)
+        if k == 0:
+            check_controller_output(raw, system, controller)
         u_nom = _checked_input(raw, q, "controller output", k, t)
         if safety_filter is None:
             result = FilterResult(u_nom, QPStatus.NOT_ACTIVE, {})
         else:
             started = time.perf_counter()
-            result = safety_filter.solve(t, x, u_nom)
+            if params_at is None:
+                result = safety_filter.solve(t, x, u_nom)
+            else:
+                result = safety_filter.solve(t, x, u_nom, params_at(t))
             solve_s[k] = time.perf_counter() - started
         if policy is OnInfeasible.RAISE and result.status is QPStatus.INFEASIBLE:
             raise InfeasibleQPError(
@@ -177,6 +202,61 @@ def simulate(
     info = infos.finish()
     info["solve_s"] = solve_s
     return Trajectory(t_grid, xs, us, u_noms, statuses, info, meta)
+
+
+def check_filter_system(system: ControlAffineSystem, safety_filter: Any) -> None:
+    """MismatchError unless ``safety_filter.system`` (when it has one) is ``system``.
+
+    Identity, not equal sizes: a unicycle filter on a double integrator has the same
+    n_states and n_controls and would otherwise run silently.
+    """
+    own = getattr(safety_filter, "system", None)
+    if safety_filter is None or own is None or own is system:
+        return
+    raise MismatchError(
+        f"the safety filter {type(safety_filter).__name__} is built for system "
+        f"{_describe(own)}, but the loop runs system {_describe(system)}: build the filter "
+        "(and its barriers) with the system object you simulate"
+    )
+
+
+def check_controller_output(raw: Any, system: ControlAffineSystem, controller: Any) -> None:
+    """MismatchError unless the controller's output has the system's n_controls entries."""
+    size = np.size(raw)
+    if size != system.n_controls:
+        raise MismatchError(
+            f"the controller {_describe_controller(controller)} returned {size} value(s) "
+            f"(shape {np.shape(raw)}), but system {_describe(system)} has n_controls="
+            f"{system.n_controls}: the controller is written for another system"
+        )
+
+
+def params_schedule(params: Params, safety_filter: Any) -> Callable[[float], Any] | None:
+    """``t -> params`` for the run, or None when no parameters are passed.
+
+    A constant value is checked once here (through the filter's ``param_vector`` when it
+    has one), so a wrong name or size fails before the first step.
+    """
+    if params is None:
+        return None
+    if safety_filter is None:
+        raise ArgumentTypeError(f"params were given ({params!r}) but there is no safety filter")
+    if callable(params):
+        return params
+    check = getattr(safety_filter, "param_vector", None)
+    if check is not None:
+        check(params)
+    return lambda t: params
+
+
+def _describe(system: Any) -> str:
+    n, q = (getattr(system, a, "?") for a in ("n_states", "n_controls"))
+    return f"{getattr(system, 'name', None)!r} (n_states={n}, n_controls={q}, id {id(system):#x})"
+
+
+def _describe_controller(controller: Any) -> str:
+    text = repr(controller)
+    return text if len(text) <= 80 else f"{type(controller).__name__}"
 
 
 def _real(value: Any, name: str) -> float:
