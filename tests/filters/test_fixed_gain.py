@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from oracles import feasibility_qp
 
 import hocbf
 from hocbf import HOCBF, FeasibilityGuaranteedFilter, InputBounds, Linear
@@ -42,8 +43,11 @@ def test_fixed_gain_changes_only_the_feasibility_row_right_hand_side():
     qa, qf = adaptive.build_qp(0.0, x, u_nom), fixed.build_qp(0.0, x, u_nom)
     np.testing.assert_array_equal(qa.A, qf.A)
     assert qf.c[0] == qa.c[0]
-    # rhs = -(drift + k_F alpha_F(b_F)) with alpha_F = Linear(1)
-    expected = qa.c[1] + (a_info["k_F"] - K_F0) * a_info["b_F"]
+    # rhs = -(drift + k_F alpha_F(b_F)) with alpha_F = Linear(1), stated at unit
+    # inf-norm: divided by the raw row's ||L_g b_F||_inf (from the NumPy oracle)
+    raw, _ = feasibility_qp(adaptive, 0.0, x, u_nom)
+    scale = np.abs(raw.A[1]).max()
+    expected = qa.c[1] + (a_info["k_F"] - K_F0) * a_info["b_F"] / scale
     assert qf.c[1] == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 

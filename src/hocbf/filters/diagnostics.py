@@ -78,8 +78,10 @@ class Diagnostics:
         readers = self.__dict__.get("_readers")
         if readers is None:
             readers = self._readers = [(e.name, _reader(e)) for e in self.entries.values()]
-        v = values.tolist()  # Python floats: indexing them is cheaper than NumPy scalars
-        return {name: read(v) for name, read in readers}
+        # scalars from a list of Python floats, arrays as views of one fresh copy: both
+        # cheaper than NumPy scalars or an array per entry
+        v, a = values.tolist(), values.copy()
+        return {name: read(v, a) for name, read in readers}
 
     def decode_rows(self, values: np.ndarray) -> dict[str, np.ndarray]:
         """Per-step arrays from an (L, size) block of diagnostics rows (a rollout chunk)."""
@@ -91,19 +93,19 @@ class Diagnostics:
 
 
 def _reader(e: Entry) -> Any:
-    """values (a list of the step's floats) -> the entry's typed value (module docstring)."""
+    """(values as a list, a copy as an array) -> the entry's typed value (module docstring)."""
     i, j = e.start, e.start + e.size
     if e.kind == "float":
-        return (lambda v: v[i]) if e.scalar else (lambda v: np.array(v[i:j]))
+        return (lambda v, a: v[i]) if e.scalar else (lambda v, a: a[i:j])
     if e.kind == "bool":
-        return (lambda v: v[i] > 0.5) if e.scalar else (lambda v: np.array(v[i:j]) > 0.5)
+        return (lambda v, a: v[i] > 0.5) if e.scalar else (lambda v, a: a[i:j] > 0.5)
     if e.kind == "int":
-        return lambda v: int(v[i])
+        return lambda v, a: int(v[i])
     table = ("", *e.names)  # code -1 -> ""
     if e.scalar:
-        return lambda v: table[int(v[i]) + 1]
+        return lambda v, a: table[int(v[i]) + 1]
     width = max(len(n) for n in table) or 1
-    return lambda v: np.array([table[int(c) + 1] for c in v[i:j]], dtype=f"<U{width}")
+    return lambda v, a: np.array([table[int(c) + 1] for c in v[i:j]], dtype=f"<U{width}")
 
 
 def _typed(e: Entry, v: Any) -> Any:

@@ -19,6 +19,7 @@ import numpy as np
 from hocbf.core.barrier import HOCBF, function_name
 from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
+from hocbf.qp.problem import ROW_NORM_FLOOR
 
 STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
 STEP_OUTPUTS = ("H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "diag")
@@ -249,12 +250,16 @@ class QPBuilder:
             for j, coef in row.w.items():
                 a_full[0, q + j] = coef
             ok = ca.vertcat(ca.vec(ca.fabs(a_full) < ca.inf), ca.fabs(row.c) < ca.inf)
+            # every row at unit inf-norm (qp.verify's scale): the measure of violation is
+            # unchanged, and every driver hands DAQP well-scaled rows
+            scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(a_full)))
+            a_unit, c_unit = a_full / scale, row.c / scale
             if row.active is None:
-                A[i, :], c[i] = a_full, row.c
+                A[i, :], c[i] = a_unit, c_unit
                 finite.append(ok)
             else:
-                A[i, :] = ca.if_else(row.active, a_full, ca.SX.zeros(1, nz))
-                c[i] = ca.if_else(row.active, row.c, -ca.inf)
+                A[i, :] = ca.if_else(row.active, a_unit, ca.SX.zeros(1, nz))
+                c[i] = ca.if_else(row.active, c_unit, -ca.inf)
                 finite.append(ca.if_else(row.active, ok, ca.DM.ones(ok.shape)))
         finite += [ca.fabs(e) < ca.inf for e in self._must_be_finite]
         all_finite = ca.mmin(ca.vertcat(*finite))

@@ -43,6 +43,8 @@ class PreparedQP:
         n: number of inputs.
         k: number of general rows (>= 0).
         row_names: k labels, for messages.
+        scaled_rows: the caller writes every row at unit inf-norm (``a_i / s_i``, ``c_i / s_i``
+            with qp.verify's scale); then no copy is scaled for DAQP.
 
     Attributes (write them in place, never rebind):
         H: (n, n), the identity unless changed.
@@ -53,7 +55,9 @@ class PreparedQP:
         residual: :func:`hocbf.qp.residual` of the last point :meth:`solve_point` accepted.
     """
 
-    def __init__(self, n: int, k: int, row_names: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self, n: int, k: int, row_names: tuple[str, ...] = (), scaled_rows: bool = False
+    ) -> None:
         for name, value, least in (("n", n, 1), ("k", k, 0)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise DimensionError(f"{name} must be an integer >= {least}, got {value!r}")
@@ -67,11 +71,16 @@ class PreparedQP:
         self.f = np.zeros(n)
         self.bupper = np.zeros(n + k)
         self.bupper[n:] = np.inf
-        prepare = CompiledFunction(_prepare_function(n, k), compile="vm")
-        self._prepare = prepare
-        a_flat, self.blower = prepare.inputs
+        if scaled_rows:  # the writer states rows at unit inf-norm already (a filter's step)
+            self._prepare = None
+            a_scaled, blower_scaled = np.zeros(n * k), np.zeros(n + k)
+            a_flat, self.blower = a_scaled, blower_scaled
+        else:
+            prepare = CompiledFunction(_prepare_function(n, k), compile="vm")
+            self._prepare = prepare
+            a_flat, self.blower = prepare.inputs
+            a_scaled, blower_scaled = prepare.outputs
         self.A = a_flat.reshape(k, n)
-        a_scaled, blower_scaled = prepare.outputs
         check = CompiledFunction(
             _residual_function(n, k),
             compile="vm",
@@ -104,7 +113,8 @@ class PreparedQP:
     def solve_point(self) -> np.ndarray | None:
         """Solve with DAQP; the point clipped to the box (a new array) if DAQP reports
         optimal and its residual is <= PRIMAL_TOL, else None (then see :meth:`solution`)."""
-        self._prepare.evaluate()
+        if self._prepare is not None:
+            self._prepare.evaluate()
         direct = self._direct
         if direct is not None:
             direct.solve()
