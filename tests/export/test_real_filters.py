@@ -31,8 +31,27 @@ def compare(flt, rows, tmp_path, name):
 @needs_cc
 def test_the_papers_qp55_exports_and_equals_the_python_filter(tmp_path):
     flt = get_scenario("case1").safety_filter("proposed")
-    rows = arm_rows(2000, seed=3)
-    assert compare(flt, rows, tmp_path, "arm_qp55") > 1800
+    rows = arm_rows(10_000, seed=3)
+    assert compare(flt, rows, tmp_path, "arm_qp55") > 9000
+
+
+@needs_cc
+def test_the_plain_qp13_on_the_arm_exports_and_equals_the_python_filter(tmp_path):
+    flt = get_scenario("case2").safety_filter("no_feasibility_constraint")
+    assert compare(flt, arm_rows(2000, seed=6), tmp_path, "arm_qp13") > 1500
+
+
+@needs_cc
+def test_the_case1_closed_loop_states_through_the_export_equal_the_python_filter(tmp_path):
+    sc = get_scenario("case1")
+    traj = hocbf.simulate(sc.arm.system, sc.controller(), sc.safety_filter("proposed"),
+                          x0=sc.x0, dt=sc.dt, duration=sc.duration)  # fmt: skip
+    rows = np.column_stack([traj.t[:-1], traj.x[:-1], traj.u_nom])
+    export = sc.safety_filter("proposed").export_c(tmp_path / "case1", name="arm_case1")
+    build(export)
+    out = run_driver(export, rows)
+    np.testing.assert_array_equal(out.status, [CODES[s.name] for s in traj.status])
+    np.testing.assert_allclose(out.u, traj.u, rtol=0, atol=1e-12)  # the run's own inputs
 
 
 @needs_cc
