@@ -14,6 +14,8 @@ from hocbf.core.euler_lagrange import EulerLagrangeSystem
 from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
 from hocbf.errors import ModelParameterError
 
+# Where b_F comes from: the energy barrier b_D (paper) or the row QP (55) holds.
+B_F_SOURCES = ("energy", "row")
 # Relative tolerance of the M' - 2C skew check at sample states.
 _SKEW_TOL = 1e-8
 
@@ -59,6 +61,12 @@ class EnergyBarrier:
             terms of a 7-DOF arm shrink from 41.6k to 15.5k SX instructions,
             docs/robots.md). Default False: automatic differentiation, as the paper's
             reading is tested against.
+        b_F_from: ``"energy"`` (default, the paper's QP 55): b_F from b_D. ``"row"``: b_F
+            from b's own HOCBF row, the row QP (55) holds (eq. 18 on it), so b_F > 0 means
+            that row meets the box (Remark 6's step "K_D in K_S" is not needed; issue 14).
+            Remark 2 then scales b's class-K terms.
+        smooth_eps: None, or eps > 0 for the smooth box term of :mod:`hocbf.core.smooth_box`
+            (units of the source row's coefficients: rad/s for b_D's row a = -B^T qd).
     """
 
     def __init__(
@@ -71,6 +79,8 @@ class EnergyBarrier:
         n_samples: int = 8,
         rest_states: np.ndarray | None = None,
         closed_form: bool = False,
+        b_F_from: str = "energy",
+        smooth_eps: float | None = None,
     ) -> None:
         system = barrier.system
         if not isinstance(system, EulerLagrangeSystem):
@@ -103,8 +113,14 @@ class EnergyBarrier:
             n_params=n_p,
             time_varying=tv,
         )
-        source = _closed_form(self.energy, barrier, alpha_e) if closed_form else self.energy
-        self.feasibility = FeasibilityConstraint(source, form)  # type: ignore[arg-type]
+        if b_F_from not in B_F_SOURCES:
+            raise ValueError(f"b_F_from must be one of {B_F_SOURCES}, got {b_F_from!r}")
+        self.b_F_from = b_F_from
+        if b_F_from == "row":
+            source = barrier
+        else:
+            source = _closed_form(self.energy, barrier, alpha_e) if closed_form else self.energy
+        self.feasibility = FeasibilityConstraint(source, form, smooth_eps)  # type: ignore[arg-type]
         self.name = barrier.name
         if bounds is not None and system.has_gravity:
             qs = samples[:, : system.n_dof] if rest_states is None else rest_states
@@ -145,8 +161,15 @@ class EnergyBarrier:
     def __repr__(self) -> str:
         return (
             f"EnergyBarrier({self.barrier.name!r}, alpha_e={self.alpha_e}, alpha={self.alpha}, "
-            f"form={self.feasibility.form.value})"
+            f"form={self.feasibility.form.value}{_options(self)})"
         )
+
+
+def _options(bar: EnergyBarrier) -> str:
+    """The non-default issue-14 options, for the repr."""
+    out = "" if bar.b_F_from == "energy" else f", b_F_from={bar.b_F_from!r}"
+    eps = bar.feasibility.smooth_eps
+    return out + ("" if eps is None else f", smooth_eps={eps:g}")
 
 
 class _ClosedFormRow:

@@ -22,6 +22,7 @@ import enum
 import casadi as ca
 
 from hocbf.core.barrier import HOCBF
+from hocbf.core.smooth_box import check_eps, smooth_reach
 
 
 class FeasibilityForm(enum.Enum):
@@ -42,9 +43,19 @@ class FeasibilityConstraint:
         b_F_expr, Lf_b_F_expr, Lg_b_F_expr (q, 1), dt_b_F_expr.
     """
 
-    def __init__(self, source: HOCBF, form: FeasibilityForm = FeasibilityForm.EQ18) -> None:
+    def __init__(
+        self,
+        source: HOCBF,
+        form: FeasibilityForm = FeasibilityForm.EQ18,
+        smooth_eps: float | None = None,
+    ) -> None:
+        """``smooth_eps``: None for eq. (18)'s box term; eps > 0 (units of a) for the smooth
+        under-approximation of :mod:`hocbf.core.smooth_box` (b_F smooth, never above)."""
         self.source = source
         self.form = FeasibilityForm(form)
+        self.smooth_eps = check_eps(smooth_eps)
+        if self.smooth_eps is not None and self.form is not FeasibilityForm.EQ18:
+            raise ValueError("smooth_eps under-approximates eq. (18)'s box term: use form=eq18")
         system = source.system
         q = system.n_controls
         self.lower = ca.SX.sym("u_min", q)
@@ -58,6 +69,9 @@ class FeasibilityConstraint:
             upper_branch = a[i] >= 0
             reach += a[i] * ca.if_else(upper_branch, self.upper[i], self.lower[i])
             reach_rate += a[i] * ca.if_else(upper_branch, self.upper_rate[i], self.lower_rate[i])
+        if self.smooth_eps is not None:
+            reach = smooth_reach(a, self.lower, self.upper, self.smooth_eps)
+            reach_rate = smooth_reach(a, self.lower_rate, self.upper_rate, self.smooth_eps)
         sign = 1.0 if self.form is FeasibilityForm.EQ18 else -1.0
         self.b_F_expr = -source.c_expr + sign * reach
         self.Lf_b_F_expr = source.lie_f(self.b_F_expr)
@@ -70,4 +84,5 @@ class FeasibilityConstraint:
         return [self.lower, self.upper, self.lower_rate, self.upper_rate]
 
     def __repr__(self) -> str:
-        return f"FeasibilityConstraint(source={self.source.name!r}, form={self.form.value})"
+        eps = "" if self.smooth_eps is None else f", smooth_eps={self.smooth_eps:g}"
+        return f"FeasibilityConstraint(source={self.source.name!r}, form={self.form.value}{eps})"

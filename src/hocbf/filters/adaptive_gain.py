@@ -14,7 +14,9 @@ ZERO_TOL = 1e-12
 
 # k_F rule names, in the order the rules of (22) are tried; then the filter's own cases.
 RULES = ("reference", "nonnegative", "sign_conflict", "box")
-K_F_RULES = (*RULES, "fixed", "theorem1_not_applicable")
+# "exact" / "no_feasible_k": k_F_method="exact" (filters/exact_gain.py) set k above k_F0 /
+# found that no k makes QP (20) feasible (the HOCBF row misses the box).
+K_F_RULES = (*RULES, "fixed", "theorem1_not_applicable", "exact", "no_feasible_k")
 
 
 def adaptive_k_F_expr(

@@ -20,11 +20,27 @@ from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import BoundsError
 from hocbf.filters.adaptive_gain import K_F_RULES, adaptive_k_F_expr
 from hocbf.filters.base import SafetyFilter, checked_flag, nonnegative
+from hocbf.filters.exact_gain import exact_k_F_expr, smallest_feasible_k_expr
 from hocbf.filters.remark2 import remark2_delta_expr
 from hocbf.filters.result import OnInfeasible
 from hocbf.filters.step import QPBuilder
 
 FIXED, NOT_APPLICABLE = K_F_RULES.index("fixed"), K_F_RULES.index("theorem1_not_applicable")
+EXACT, NO_K = K_F_RULES.index("exact"), K_F_RULES.index("no_feasible_k")
+K_F_METHODS = ("paper", "exact")
+
+
+def _checked_cap(cap: Any) -> tuple[float, float] | None:
+    """None or (dt > 0 [s], 0 < c < 1)."""
+    if cap is None:
+        return None
+    try:
+        dt, frac = (float(v) for v in cap)
+    except (TypeError, ValueError):
+        raise ValueError(f"k_F_cap must be None or (dt, c), got {cap!r}") from None
+    if not (0 < dt < np.inf and 0 < frac < 1):
+        raise ValueError(f"k_F_cap needs dt > 0 [s] and 0 < c < 1, got {cap!r}")
+    return dt, frac
 
 
 class FeasibilityGuaranteedFilter(SafetyFilter):
@@ -55,10 +71,24 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         b_F_tol: Remark 2 fires when b_F <= b_F_tol (units of b_F), finite.
         form: feasibility form for a plain HOCBF (an EnergyBarrier carries its own).
         adapt_k_F: True (default) sets k_F by Theorem 1; False keeps k_F = k_F0.
+        k_F_method: ``"paper"`` (default): QP (22). ``"exact"``: the smallest k >= k_F0
+            making QP (20) feasible at the current state (closed form,
+            :mod:`hocbf.filters.exact_gain`); ``k_F_rule`` reads ``"exact"`` when it is
+            above k_F0, ``"no_feasible_k"`` when the HOCBF row misses the box.
+        k_F_cap: None, or (dt [s], c) with 0 < c < 1: k_F <= c / dt, so that the sampled
+            feasibility row lets b_F fall by at most a fraction c per step
+            (b_F+ >= (1 - k_F dt) b_F to first order). ``info["k_F_capped"]`` says the cap
+            cut k_F, ``info["cap_gave_up"]`` that the capped k_F is below the least k
+            making QP (20) feasible (the current-step guarantee is given up).
+        smooth_eps: for plain HOCBF barriers, None (eq. 18) or eps > 0: the smooth
+            under-approximation of the box term (:mod:`hocbf.core.smooth_box`); an
+            EnergyBarrier carries its own.
 
     ``info`` per step: ``b`` (N,), ``psi`` (the row barriers' chains, concatenated),
     ``b_F``, ``k_F``, ``k_F_rule``, ``remark2`` (scalars for one barrier, else (N,)),
-    ``delta`` (the source barriers' scalings, concatenated) and the common entries
+    ``delta`` (the source barriers' scalings, concatenated), ``weakened`` (Remark 2 scaled
+    an inner alpha below 1: the barrier may fall faster than its nominal class-K bound),
+    with a cap ``k_F_capped`` and ``cap_gave_up``, and the common entries
     (docs/diagnostics.md).
     """
 
@@ -78,6 +108,9 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         adapt_k_F: bool = True,
         compile: CompileMode | str = "auto",
         weight: Any = None,
+        k_F_method: str = "paper",
+        k_F_cap: tuple[float, float] | None = None,
+        smooth_eps: float | None = None,
     ) -> None:
         super().__init__(system, bounds, weight, solver, on_infeasible, compile, "feasibility_qp")
         if not bounds.is_finite:
@@ -92,7 +125,7 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
             if isinstance(bar, EnergyBarrier):
                 row, feas = bar.barrier, bar.feasibility
             elif isinstance(bar, HOCBF):
-                row, feas = bar, FeasibilityConstraint(bar, form)
+                row, feas = bar, FeasibilityConstraint(bar, form, smooth_eps)
             else:
                 raise TypeError(
                     f"barrier must be a HOCBF or EnergyBarrier, got {type(bar).__name__}"
@@ -111,6 +144,10 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
             raise ValueError(f"b_F_tol must be a finite number, got {b_F_tol!r}")
         self.b_F_tol = b_F_tol
         self.adapt_k_F = checked_flag("adapt_k_F", adapt_k_F)
+        if k_F_method not in K_F_METHODS:
+            raise ValueError(f"k_F_method must be one of {K_F_METHODS}, got {k_F_method!r}")
+        self.k_F_method = k_F_method
+        self.k_F_cap = _checked_cap(k_F_cap)
         self._freeze()
 
     @property
@@ -148,15 +185,31 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
             )
             a, c, b_F, drift, Lg_b_F, psi, b = terms(t, x, p, delta, *sym.box)
             alpha = self.alpha_F(b_F)
-            if self.adapt_k_F:
+            applies = ca.logic_and(b_F > 0, alpha > 0)
+            if self.adapt_k_F and self.k_F_method == "exact":
+                k, binds, exists = exact_k_F_expr(
+                    k_F0, alpha, drift, Lg_b_F, a, c, sym.lower, sym.upper
+                )
+                rule = ca.if_else(exists, ca.if_else(binds, float(EXACT), 0.0), float(NO_K))
+            elif self.adapt_k_F:
                 k, rule, _ = adaptive_k_F_expr(
                     k_F0, alpha, drift, Lg_b_F, a, -c, sym.lower, sym.upper
                 )
-                applies = ca.logic_and(b_F > 0, alpha > 0)
+            if self.adapt_k_F:
                 k_F = ca.if_else(applies, k, k_F0)
                 rule = ca.if_else(applies, rule, float(NOT_APPLICABLE))
             else:
                 k_F, rule = k_F0, ca.SX(float(FIXED))
+            if self.k_F_cap is not None:
+                dt_cap, frac = self.k_F_cap
+                k_max = frac / dt_cap
+                need = smallest_feasible_k_expr(alpha, drift, Lg_b_F, a, c, *sym.box[:2])
+                builder.per_barrier("k_F_capped", k_F > k_max, "bool", scalar_if_one=True)
+                gave_up = ca.logic_and(applies, need > k_max)
+                builder.per_barrier("cap_gave_up", gave_up, "bool", scalar_if_one=True)
+                k_F = ca.fmin(k_F, k_max)
+            m = source.relative_degree
+            weakened = ca.mmin(delta[: m - 1]) < 1 if m > 1 else ca.SX(0.0)
             builder.add_row(a, c, f"hocbf:{row.name}")
             builder.add_row(Lg_b_F, -(drift + k_F * alpha), f"feasibility:{row.name}")
             builder.per_barrier("b", b, masked=False)
@@ -166,13 +219,18 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
             builder.per_barrier("k_F_rule", rule, "code", K_F_RULES, scalar_if_one=True)
             builder.per_barrier("remark2", fired, "bool", scalar_if_one=True)
             builder.per_barrier("delta", delta)
+            builder.per_barrier("weakened", weakened, "bool", scalar_if_one=True)
 
     def __repr__(self) -> str:
         return (
             f"FeasibilityGuaranteedFilter(barrier={self.barrier!r}, k_F0={self.k_F0}, "
             f"alpha_F={self.alpha_F}, form={self.feasibility.form.value}, solver={self.solver!r}, "
-            f"adapt_k_F={self.adapt_k_F})"
+            f"adapt_k_F={self.adapt_k_F}{self._extra_repr()})"
         )
+
+    def _extra_repr(self) -> str:
+        out = "" if self.k_F_method == "paper" else f", k_F_method={self.k_F_method!r}"
+        return out + ("" if self.k_F_cap is None else f", k_F_cap={self.k_F_cap}")
 
 
 def _terms_functions(row: HOCBF, feas: FeasibilityConstraint) -> tuple[ca.Function, ca.Function]:
