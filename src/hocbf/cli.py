@@ -19,7 +19,28 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _authority(args: argparse.Namespace) -> int:
+    from hocbf.studies import authority, authority_report
+
+    methods = dict(authority.METHODS)
+    if args.methods:
+        known = {m for ms in methods.values() for m in ms}
+        bad = [m for m in args.methods if m not in known]
+        if bad:
+            print(f"hocbf stress: unknown method(s) {bad}; valid: {sorted(known)}", file=sys.stderr)
+            return 2
+        methods = {s: tuple(m for m in ms if m in args.methods) for s, ms in methods.items()}
+    records, wall = authority.run_authority(workers=args.workers, methods=methods)
+    csv_path = authority_report.write_csv(records, args.out / "authority.csv")
+    md = args.out / "authority_summary.md"
+    md.write_text(authority_report.summary_markdown(records, wall))
+    print(f"wrote {csv_path} and {md}", file=sys.stderr)
+    return 0
+
+
 def _stress(args: argparse.Namespace) -> int:
+    if args.sweep == "authority":
+        return _authority(args)
     from hocbf.plotting import save
     from hocbf.plotting.stress import STRESS_METRICS, plot_stress_map
     from hocbf.studies.stress import SWEEPS, get_sweep, run_sweep, summary_markdown, write_csv
@@ -136,7 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--out", type=Path, default=Path("stress-out"), help="output folder")
     st.add_argument(
-        "--sweep", default="all", metavar="NAME", help="speed_bound, obstacle or all (default)"
+        "--sweep",
+        default="all",
+        metavar="NAME",
+        help="speed_bound, obstacle, all (default: both) or authority (the bounds bind: "
+        "authority ratio x kinetic energy x dt on the arm and the point mass, every method)",
     )
     st.add_argument("--grid", type=int, default=5, help="points per axis (default 5)")
     st.add_argument(

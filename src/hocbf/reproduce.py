@@ -11,11 +11,12 @@ from typing import Any, TextIO
 
 from hocbf import plotting
 from hocbf.scenarios import BOUND_STUDY, SCENARIOS, RunResult, get_scenario, run
-from hocbf.scenarios.arm import BASELINE_METHODS, METHODS
+from hocbf.scenarios.arm import BASELINE_METHODS, METHODS, VARIANT_METHODS
 from hocbf.scenarios.report import comparison_with_paper, summary_markdown
 
 FIGURE_METHODS = ("proposed", "no_feasibility_constraint", "unfiltered")
-# The ablation baselines run only here, to keep `hocbf reproduce` near a minute.
+# The ablation baselines and the issue-14 variants run only here, to keep `hocbf
+# reproduce` near a minute.
 BASELINE_SCENARIOS = ("case1", "case2", "stress_moving_start", "stress_moving_start_ae5")
 # b(t) of these is drawn in barriers_baselines_<scenario>.png for one-obstacle scenarios.
 BASELINE_FIGURE_METHODS = ("proposed", "no_feasibility_constraint", *BASELINE_METHODS)
@@ -58,7 +59,8 @@ def scenario_methods(name: str) -> tuple[str, ...]:
     """The methods `hocbf reproduce` runs on scenario ``name``."""
     if name in BASELINE_SCENARIOS:
         return METHODS
-    return tuple(m for m in METHODS if m not in BASELINE_METHODS)
+    extra = (*BASELINE_METHODS, *VARIANT_METHODS)
+    return tuple(m for m in METHODS if m not in extra)
 
 
 def _progress(label: str, stream: TextIO):

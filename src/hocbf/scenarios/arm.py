@@ -35,12 +35,22 @@ PID_GAINS = {"kp": (60.0, 40.0, 20.0), "ki": (20.0, 15.0, 10.0), "kd": (25.0, 15
 # Ablation baselines (docs/baselines.md): softened rows, optimal decay, proposed without
 # the Theorem 1 gain update.
 BASELINE_METHODS = ("slack", "optimal_decay", "fixed_k_F")
+# Beyond the paper (issue 14, docs/findings.md): QP (55) with one option changed each.
+# SMOOTH_EPS: the smooth |qd_i| of b_D's box term, in rad/s (b_D's row is a = -qd).
+SMOOTH_EPS = 0.05
+VARIANT_OPTIONS: dict[str, tuple[dict, dict]] = {  # method: (EnergyBarrier, filter) options
+    "proposed_exact_k_F": ({}, {"k_F_method": "exact"}),
+    "proposed_row_b_F": ({"b_F_from": "row"}, {}),
+    "proposed_smooth_b_F": ({"smooth_eps": SMOOTH_EPS}, {}),
+}
+VARIANT_METHODS = tuple(VARIANT_OPTIONS)
 METHODS = (
     "proposed",
     "proposed_eq54",
     "no_feasibility_constraint",
     "unfiltered",
     *BASELINE_METHODS,
+    *VARIANT_METHODS,
 )
 
 
@@ -141,15 +151,17 @@ class ArmScenario:
                 system, self.position_barriers, bounds, omega_0=1.0, compile=self.compile
             )
         form = FeasibilityForm.EQ54 if method == "proposed_eq54" else FeasibilityForm.EQ18
+        energy_options, filter_options = VARIANT_OPTIONS.get(method, ({}, {}))
         filters = [
             FeasibilityGuaranteedFilter(
                 system,
-                EnergyBarrier(bar, p.alpha_e, Linear(1.0), form),
+                EnergyBarrier(bar, p.alpha_e, Linear(1.0), form, **energy_options),
                 bounds,
                 k_F0=p.k_F0,
                 alpha_F=Linear(1.0),
                 adapt_k_F=method != "fixed_k_F",
                 compile=self.compile,
+                **filter_options,
             )
             for bar, p in zip(self.position_barriers, self.barriers, strict=True)
         ]

@@ -17,6 +17,9 @@ Methods (built by the functions in ``_FILTERS``; a new method is one entry there
 - ``unfiltered``: the PD alone.
 - ``slack``, ``optimal_decay``, ``fixed_k_F``: the ablation baselines of docs/baselines.md
   (QP 13 softened, the optimal-decay HOCBF, ``proposed`` without the k_F update).
+- ``proposed_exact_k_F``, ``proposed_smooth_b_F``: ``proposed`` with the least feasible
+  k_F / the smooth box term; ``proposed_energy_row_b_F``: ``proposed_energy`` with b_F
+  from b_i's own row (issue 14, docs/findings.md).
 
 The activation sets are A_i = {0 <= b_i <= a_i(x)} with a_i = activation_gain * 1/2 |v|^2,
 the arm's eq. (57) scaled: the filter must switch on while braking is still possible,
@@ -183,8 +186,9 @@ def _type2(scenario: PointMassScenario, filters: list[FeasibilityGuaranteedFilte
     return Type2Filter(filters, activation=[scenario.activation] * len(filters))
 
 
-def _proposed(scenario: PointMassScenario, adapt_k_F: bool = True):
-    """QP (20) from the HOCBF of each b_i (eq. 18), one per obstacle, Type-2 switched."""
+def _proposed(scenario: PointMassScenario, adapt_k_F: bool = True, **options: Any):
+    """QP (20) from the HOCBF of each b_i (eq. 18), one per obstacle, Type-2 switched;
+    ``options`` go to each FeasibilityGuaranteedFilter (the issue-14 variants)."""
     bounds = scenario.bounds()  # one object shared by the sub-filters (the compiled rollout)
     return _type2(
         scenario,
@@ -197,13 +201,14 @@ def _proposed(scenario: PointMassScenario, adapt_k_F: bool = True):
                 alpha_F=Linear(1.0),
                 adapt_k_F=adapt_k_F,
                 compile=scenario.compile,
+                **options,
             )
             for bar, p in zip(scenario.position_barriers, scenario.barriers, strict=True)
         ],
     )
 
 
-def _proposed_energy(scenario: PointMassScenario):
+def _proposed_energy(scenario: PointMassScenario, **energy_options: Any):
     """QP (55) per obstacle: b_F of the energy barrier b_D (eq. 49, eq. 18), Type-2 switched."""
     system, bounds = scenario.system, scenario.bounds()
     return _type2(
@@ -211,7 +216,7 @@ def _proposed_energy(scenario: PointMassScenario):
         [
             FeasibilityGuaranteedFilter(
                 system,
-                EnergyBarrier(bar, p.alpha_e, Linear(1.0), FeasibilityForm.EQ18),
+                EnergyBarrier(bar, p.alpha_e, Linear(1.0), FeasibilityForm.EQ18, **energy_options),
                 bounds,
                 k_F0=p.k_F0,
                 alpha_F=Linear(1.0),
@@ -222,6 +227,8 @@ def _proposed_energy(scenario: PointMassScenario):
     )
 
 
+# The smooth box term's eps for b_i's row a = 2 (p - c_i) [m] (core/smooth_box.py).
+SMOOTH_EPS = 0.05
 _FILTERS: dict[str, Callable[[PointMassScenario], Any]] = {
     "proposed": _proposed,
     "proposed_energy": _proposed_energy,
@@ -237,6 +244,10 @@ _FILTERS: dict[str, Callable[[PointMassScenario], Any]] = {
         s.system, s.position_barriers, s.bounds(), compile=s.compile
     ),
     "fixed_k_F": lambda s: _proposed(s, adapt_k_F=False),
+    # beyond the paper (issue 14, docs/findings.md)
+    "proposed_exact_k_F": lambda s: _proposed(s, k_F_method="exact"),
+    "proposed_smooth_b_F": lambda s: _proposed(s, smooth_eps=SMOOTH_EPS),
+    "proposed_energy_row_b_F": lambda s: _proposed_energy(s, b_F_from="row"),
 }
 METHODS = tuple(_FILTERS)
 
