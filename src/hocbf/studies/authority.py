@@ -3,9 +3,11 @@
 The paper's scenarios leave a 30x margin between what the barrier row asks of the box and
 what the box can do, so every method looks alike. Here the bound is set from that demand:
 
-    requirement r = peak over the unfiltered run (under the base bound, until b first
-    turns negative) of max(0, c) / ||a||_1, the least box half-width at which the HOCBF
-    row a u >= c has a point in a symmetric box;  u_max = ratio * r.
+    requirement r = peak over the run of QP (13) (the plain HOCBF filter, under the base
+    bound, samples while b >= 0) of max(0, c) / ||a||_1, the least box half-width at which
+    the HOCBF row a u >= c has a point in a symmetric box;  u_max = ratio * r.
+
+(The issue's measure: along case 1 r = 0.154 N m against the paper's 5 N m, ratio 32.)
 
 ratio < 1: the box cannot hold the row somewhere along the nominal motion; ratio >> 1:
 the paper's regime. Each cell (system, ratio, initial kinetic energy, dt) is run with every
@@ -48,10 +50,11 @@ POINT_MASS_METHODS = (
 METHODS = {"arm": ARM_METHODS, "point_mass": POINT_MASS_METHODS}
 # default grid: a few minutes on two cores
 RATIOS = (0.25, 0.5, 1.0, 2.0, 4.0, 12.0)
-KINETIC = {"arm": (0.05, 0.4), "point_mass": (0.5, 2.0)}  # initial kinetic energy [J]
+KINETIC = {"arm": (0.1, 1.0), "point_mass": (0.5, 2.0)}  # initial kinetic energy [J]
 DTS = {"arm": (1e-3, 1e-2), "point_mass": (2e-3, 2e-2)}  # sampling period [s]
 DURATION = {"arm": 2.0, "point_mass": 4.0}  # horizon [s]
-BASE_U_MAX = {"arm": 5.0, "point_mass": 1.0}  # bound of the unfiltered run [N m], [N]
+BASE_U_MAX = {"arm": 5.0, "point_mass": 1.0}  # bound of the requirement run [N m], [N]
+REQUIREMENT_METHOD = "no_feasibility_constraint"  # QP (13): its row is what the box must hold
 
 
 @dataclass(frozen=True)
@@ -118,9 +121,11 @@ def _system(sc: Any):
 
 
 def requirement(cell: Cell) -> float:
-    """Peak max(0, c) / ||a||_1 of the obstacle's HOCBF row along the unfiltered run."""
+    """Peak max(0, c) / ||a||_1 of the obstacle's HOCBF row along QP (13)'s run at the base
+    bound (samples while b >= 0)."""
     sc = base_scenario(cell, BASE_U_MAX[cell.system])
-    traj = simulate(_system(sc), sc.controller(), None, x0=sc.x0, dt=sc.dt, duration=sc.duration)
+    flt = sc.safety_filter(REQUIREMENT_METHOD)
+    traj = simulate(_system(sc), sc.controller(), flt, x0=sc.x0, dt=sc.dt, duration=sc.duration)
     bar = sc.position_barriers[0]
     peak = 0.0
     for x in traj.x:

@@ -55,8 +55,9 @@ def summary_markdown(records: Sequence[RunRecord], wall_s: float) -> str:
         "## Authority sweep: the bounds bind",
         "",
         f"{len(records)} runs, {wall_s:.0f} s wall. u_max = ratio x the HOCBF row's peak "
-        "requirement max(0, c)/||a||_1 on the unfiltered run. Rates: runs with no certified-"
-        "infeasible QP / with min b >= 0 (samples and between them), 95 % Wilson intervals.",
+        "requirement max(0, c)/||a||_1 along QP (13)'s run at the base bound. Rates: runs "
+        "with no certified-infeasible QP / with min b >= 0 (samples and between them), 95 % "
+        "Wilson intervals.",
         "",
     ]
     header = (
