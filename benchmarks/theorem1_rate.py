@@ -1,6 +1,6 @@
 """Measure Theorem 1 over random safe states on two systems and two bound settings.
 
-    python benchmarks/theorem1_rate.py --n 10000 --save FILE.json
+python benchmarks/theorem1_rate.py --n 10000 --save FILE.json
 """
 
 import argparse
