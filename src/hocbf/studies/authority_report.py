@@ -27,8 +27,9 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 def rate(successes: int, n: int) -> str:
+    """``k/n [lo, hi] %``: the count and its 95 % Wilson interval in percent."""
     lo, hi = wilson(successes, n)
-    return f"{successes}/{n} [{lo:.2f}, {hi:.2f}]" if n else "-"
+    return f"{successes}/{n} [{100 * lo:.2f}, {100 * hi:.2f}] %" if n else "-"
 
 
 def write_csv(records: Sequence[RunRecord], path: str | Path) -> Path:
