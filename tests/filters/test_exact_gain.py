@@ -139,3 +139,11 @@ def _di_args():
     sys = double_integrator(2)
     bar = HOCBF(sys, disc_obstacle((0.0, 0.0), 0.5), [Linear(2.0), Linear(3.0)])
     return sys, bar, InputBounds([-1.0] * 2, [1.0] * 2)
+
+
+def test_cap_does_not_claim_to_give_up_where_no_k_exists():
+    _, capped, _ = arm_filters("energy", k_F_cap=(1e-3, 0.5))
+    xs = arm_states(3000, seed=7)
+    d = step_rows(capped, xs)["diag"]
+    none = d["k_F_rule"] == 7  # no_feasible_k
+    assert none.any() and not d["cap_gave_up"][none].any()

@@ -78,8 +78,9 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         k_F_cap: None, or (dt [s], c) with 0 < c < 1: k_F <= c / dt, so that the sampled
             feasibility row lets b_F fall by at most a fraction c per step
             (b_F+ >= (1 - k_F dt) b_F to first order). ``info["k_F_capped"]`` says the cap
-            cut k_F, ``info["cap_gave_up"]`` that the capped k_F is below the least k
-            making QP (20) feasible (the current-step guarantee is given up).
+            cut k_F, ``info["cap_gave_up"]`` that some k makes QP (20) feasible but only
+            above the cap (the current-step guarantee is given up; not set where no k
+            exists at all).
         smooth_eps: for plain HOCBF barriers, None (eq. 18) or eps > 0: the smooth
             under-approximation of the box term (:mod:`hocbf.core.smooth_box`); an
             EnergyBarrier carries its own.
@@ -205,7 +206,8 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
                 k_max = frac / dt_cap
                 need = smallest_feasible_k_expr(alpha, drift, Lg_b_F, a, c, *sym.box[:2])
                 builder.per_barrier("k_F_capped", k_F > k_max, "bool", scalar_if_one=True)
-                gave_up = ca.logic_and(applies, need > k_max)
+                # some k makes QP (20) feasible, but only above the cap
+                gave_up = ca.logic_and(applies, ca.logic_and(need > k_max, need < ca.inf))
                 builder.per_barrier("cap_gave_up", gave_up, "bool", scalar_if_one=True)
                 k_F = ca.fmin(k_F, k_max)
             m = source.relative_degree
