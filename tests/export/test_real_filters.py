@@ -12,7 +12,7 @@ from hocbf.scenarios.registry import get_scenario
 CODES = {"OPTIMAL": 0, "INFEASIBLE": 1, "NOT_ACTIVE": 2, "FAILED": 3, "OVERLAP": 4}
 
 
-def compare(flt, rows, tmp_path, name):
+def compare(flt, rows, tmp_path, name, atol=1e-12):
     export = flt.export_c(tmp_path / name, name=name)
     build(export)
     out = run_driver(export, rows)
@@ -23,7 +23,7 @@ def compare(flt, rows, tmp_path, name):
         res = flt.solve(r[0], r[1 : 1 + n], r[1 + n : 1 + n + q], params=p if p.size else None)
         assert out.status[i] == CODES[res.status.name], i
         if not res.info["fallback"]:  # the C fallback is its own (docs/export.md)
-            np.testing.assert_allclose(out.u[i], res.u, atol=1e-12, rtol=0, err_msg=str(i))
+            np.testing.assert_allclose(out.u[i], res.u, atol=atol, rtol=0, err_msg=str(i))
             solved += 1
     return solved
 
@@ -55,3 +55,27 @@ def test_a_parameterised_plain_filter_exports_with_its_parameters(tmp_path):
     p = np.column_stack([rng.normal(size=(1000, 2)), rng.uniform(0.2, 0.6, 1000)])
     rows = np.column_stack([np.zeros(1000), x, u_nom, p])
     assert compare(flt, rows, tmp_path, "di_disc") > 500
+
+
+@needs_cc
+def test_the_issue14_variants_export_and_equal_the_python_filter(tmp_path):
+    # case 1's box as the paper's test above. At |u| <= 1 QP (22)'s "box" rule often puts
+    # the feasibility row exactly through the box corner the QP picks (zero margin), and C
+    # and the VM then differ by up to 1.6e-7 for b_F from the row (docs/findings.md).
+    sc = get_scenario("case1")
+    rows = arm_rows(600, seed=6)
+    for method in ("proposed_row_b_F", "proposed_smooth_b_F"):
+        assert compare(sc.safety_filter(method), rows, tmp_path, method) > 300, method
+
+
+@needs_cc
+def test_the_exact_gain_exports_and_equals_the_python_filter(tmp_path):
+    # Where the least feasible k binds (k_F_rule "exact"), QP (20)'s feasible set shrinks
+    # to a vertex: u is fixed by the rows alone and round-off in k moves it (up to 2.3e-9
+    # seen between C and the VM). Those rows are compared at 1e-7, the others at 1e-12.
+    flt = get_scenario("stress_moving_start_ae5").safety_filter("proposed_exact_k_F")
+    rows = arm_rows(600, seed=6)
+    binds = np.array([flt.solve(r[0], r[1:7], r[7:10]).info["k_F_rule"] == "exact" for r in rows])
+    assert 0 < binds.sum() < len(rows)
+    assert compare(flt, rows[~binds], tmp_path, "exact_free") > 200
+    assert compare(flt, rows[binds], tmp_path, "exact_binds", atol=1e-7) > 20
