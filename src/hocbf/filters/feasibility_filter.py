@@ -74,7 +74,8 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         k_F_method: ``"paper"`` (default): QP (22). ``"exact"``: the smallest k >= k_F0
             making QP (20) feasible at the current state (closed form,
             :mod:`hocbf.filters.exact_gain`); ``k_F_rule`` reads ``"exact"`` when it is
-            above k_F0, ``"no_feasible_k"`` when the HOCBF row misses the box.
+            above k_F0, ``"no_feasible_k"`` when the HOCBF row misses the box. With
+            several barriers each k is the least for its own two rows and the box.
         k_F_cap: None, or (dt [s], c) with 0 < c < 1: k_F <= c / dt, so that the sampled
             feasibility row lets b_F fall by at most a fraction c per step
             (b_F+ >= (1 - k_F dt) b_F to first order). ``info["k_F_capped"]`` says the cap
