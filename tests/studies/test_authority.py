@@ -47,3 +47,12 @@ def test_methods_cover_paper_variants_and_baselines_on_both_systems():
         assert "proposed" in ms and "proposed_exact_k_F" in ms and "slack" in ms, system
     assert "proposed_row_b_F" in authority.ARM_METHODS
     assert "proposed_energy_row_b_F" in authority.POINT_MASS_METHODS
+
+
+def test_cli_names_an_unknown_method_of_the_authority_sweep(tmp_path, capsys):
+    from hocbf.cli import main
+
+    assert (
+        main(["stress", "--sweep", "authority", "--methods", "nope", "--out", str(tmp_path)]) == 2
+    )
+    assert "unknown method(s) ['nope']" in capsys.readouterr().err
