@@ -47,9 +47,10 @@ def test_counterexample_counts_per_b_F_source(name, b_F_from):
     assert (bad, fired, weak) == MEASURED[name, b_F_from]
 
 
-def test_exact_gain_reports_that_no_k_exists_on_the_counterexamples():
-    flt = make("arm_u1", "energy", k_F_method="exact")
-    for case in DATA["arm_u1"]:
+@pytest.mark.parametrize("name", sorted(BOUND))
+def test_exact_gain_reports_that_no_k_exists_on_the_counterexamples(name):
+    flt = make(name, "energy", k_F_method="exact")
+    for case in DATA[name]:
         res = flt.solve(0.0, np.array(case["x"]), np.zeros(3))
         assert res.status is QPStatus.INFEASIBLE and res.info["k_F_rule"] == "no_feasible_k"
 
