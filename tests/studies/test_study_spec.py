@@ -47,7 +47,7 @@ def test_distributions_and_defaults_are_filled_in():
     assert s.parameters["duration"] == Fixed(2.0)
     assert s.parameters["obstacle1_k1"] == Fixed(14.0)  # a default
     assert set(s.parameters) == {p.name for p in ARM.parameters}
-    assert s.methods == ARM.methods
+    assert s.methods == ARM.all_methods  # "all": every method but the later variants
 
 
 def test_methods_keep_the_family_order_and_reject_unknown_names():

@@ -21,7 +21,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hocbf.bench import studies
+from hocbf.bench import robots, studies
 from hocbf.bench.cases import CASES, HOCBF_IMPL, PROBLEMS, Case
 from hocbf.bench.problems import Problem
 from hocbf.bench.report import print_report
@@ -67,6 +67,7 @@ def run_bench(
     result["cases"], result["skipped"] = _run_cases(cases or CASES, problems, result["rounds"])
     result["targets"] = _targets(result["cases"]) + _daqp_ratio_target(result["cases"])
     result["export"] = _export_row(problems["arm1"], quick)
+    result["robots"] = robots.panda_rows(100 if quick else 3000)
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
     result["scaling"] = {

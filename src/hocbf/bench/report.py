@@ -62,6 +62,16 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
                 f"median {_num(_us(ex.get('python_median_ns')), '{:.2f}')} us; "
                 f"{_code_kb(ex)}\n"
             )
+    for r in result.get("robots", []):
+        if "error" in r:
+            w(f"robot {r['robot']}: skipped ({r['error']})\n")
+            continue
+        verdict = "met" if r["met"] else "MISSED"
+        w(
+            f"robot {r['robot']} {r['filter']}: median {r['median_us']:.1f} us (target "
+            f"{r['target_us']:.0f}), p99 {r['p99_us']:.1f} us, build {r['build_s']:.2f} s, "
+            f"compile {r['compile_s']:.1f} s, {r['instructions']} SX instructions: {verdict}\n"
+        )
     w("\nclosed loop (arm, case 1):\n")
     for r in result["rollout"]:
         extra = f", filter median {r['filter_median_us']:.1f} us" if "filter_median_us" in r else ""

@@ -250,6 +250,7 @@ _FILTERS: dict[str, Callable[[PointMassScenario], Any]] = {
     "proposed_energy_row_b_F": lambda s: _proposed_energy(s, b_F_from="row"),
 }
 METHODS = tuple(_FILTERS)
+VARIANT_METHODS = ("proposed_exact_k_F", "proposed_smooth_b_F", "proposed_energy_row_b_F")
 
 
 # k1 = k2 = 3 keep psi_1(x0) >= 0 at the default start; alpha_e = 0.2 = 1 / activation_gain.

@@ -131,6 +131,8 @@ class ArmFamily(_PaperFamily):
     description = "the paper's 3-DOF planar arm (Section 5) with 1 or 2 disc obstacles"
     parameters = ARM_PARAMETERS
     methods = arm.METHODS
+    # the issue-14 variants are named methods, not part of "all" (spec identities kept)
+    all_methods = tuple(m for m in arm.METHODS if m not in arm.VARIANT_METHODS)
     x0_parameters = ("qd0_1", "qd0_2", "qd0_3")
 
     def build(self, inputs: Inputs) -> ArmStudyScenario:
@@ -235,6 +237,7 @@ class PointMassFamily(_PaperFamily):
     description = "a planar point mass (double integrator) among up to 4 discs, tight input bounds"
     parameters = POINT_MASS_PARAMETERS
     methods = point_mass.METHODS
+    all_methods = tuple(m for m in point_mass.METHODS if m not in point_mass.VARIANT_METHODS)
     # p0 also enters the check that the start lies outside every disc (a build error)
     x0_parameters = ("p0_x", "p0_y", "v0_x", "v0_y")
 

@@ -99,7 +99,7 @@ def measured_barriers(setup: Any) -> tuple[Any, ...]:
     return tuple(barriers() if callable(barriers) else barriers)
 
 
-_TUPLES = ("parameters", "methods", "x0_parameters", "horizon")
+_TUPLES = ("parameters", "methods", "all_methods", "x0_parameters", "horizon")
 _KEYWORDS = ("name", "description", *_TUPLES, "build", "measure", "start_margins")
 
 
@@ -111,6 +111,8 @@ class Family:
         parameters: tuple of :class:`Parameter` (name, default, unit, meaning, domain,
             integer); every spec value is checked against the domain before anything runs.
         methods: tuple of method names, each a key of ``Setup.filters``.
+        all_methods: what a spec's ``methods = "all"`` means (None: every method). Methods
+            added later (variants) stay out of it, so existing specs keep their identity.
         x0_parameters: parameters that enter only x0: rollouts differing only in them
             can run as one compiled batch (engines "rollout" and "auto").
         horizon: the names of the horizon [s] and step [s] parameters, or None: then
@@ -125,6 +127,7 @@ class Family:
     description: str = ""
     parameters: tuple[Parameter, ...] = ()
     methods: tuple[str, ...] = ()
+    all_methods: tuple[str, ...] | None = None
     x0_parameters: tuple[str, ...] = ()
     horizon: tuple[str, str] | None = None
 
@@ -228,6 +231,8 @@ def check_family(name: str, family: Family) -> None:
         raise TypeError(f"{where}: methods must be a non-empty tuple of names")
     if len(set(methods)) != len(methods):
         raise ValueError(f"{where}: a method is listed twice: {list(methods)}")
+    if family.all_methods is not None and not set(family.all_methods) <= set(methods):
+        raise ValueError(f"{where}: all_methods must be a subset of methods")
     unknown = set(family.x0_parameters) - set(names)
     if unknown:
         raise ValueError(f"{where}: x0_parameters {sorted(unknown)} are not its parameters")

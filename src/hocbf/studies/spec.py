@@ -235,7 +235,8 @@ def _engine(value: Any, source: str) -> Engine:
 def _methods(value: Any, family: Family, source: str) -> tuple[str, ...]:
     valid = list(family.methods)
     if value == "all":
-        return tuple(valid)
+        every = family.all_methods
+        return tuple(valid) if every is None else tuple(m for m in valid if m in every)
     if not isinstance(value, list) or not value:
         raise StudySpecError(
             f'{source}: methods: expected "all" or a non-empty list of method names '
