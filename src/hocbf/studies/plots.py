@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from hocbf.plotting.style import method_style, save
-from hocbf.studies.summary import MethodSummary, Rate
+
+if TYPE_CHECKING:  # types only: summary calls these plots, so no import back at run time
+    from hocbf.studies.summary import MethodSummary, Rate
 
 
 def plot_rates(summaries: Sequence[MethodSummary], path: Path) -> Path:
