@@ -102,7 +102,7 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             f"  {r['rows']:5d} {r['median_us']:10.1f} {r['p99_us']:9.1f} "
             f"{r['general_median_us']:11.1f} {r['build_s']:8.2f}\n"
         )
-    w("scaling with the horizon (dt = 1 ms; build time left out):\n")
+    w("scaling with the horizon (dt = 1 ms; after a warm-up run that builds the loop):\n")
     w(
         f"  {'loop':15s} {'problem':26s} {'horizon s':>9s} {'steps':>7s} {'wall s':>7s} "
         f"{'us/step':>8s} {'traj MB':>8s}\n"

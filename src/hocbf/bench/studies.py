@@ -237,11 +237,11 @@ def scaling_horizon(durations: tuple[float, ...]) -> list[dict[str, Any]]:
         runs.append(("hocbf.rollout", "arm case 1, QP 55", arm))
     rows = []
     for loop, problem, run in runs:
+        run(min(durations))  # warm-up: the compiled loop is built once, then reused
         for duration in durations:
             t0 = time.perf_counter()
             traj = run(duration)
             wall = time.perf_counter() - t0
-            wall -= float(traj.metadata.get("rollout", {}).get("build_s") or 0.0)
             arrays = [traj.t, traj.x, traj.u, traj.u_nom, traj.status, *traj.info.values()]
             nbytes = sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
             rows.append(
