@@ -36,9 +36,8 @@ def remark2_delta_expr(
     fired = ca.logic_not(base > tol)
     best, best_value = ca.SX(ones), base
     chosen, found = ca.SX(ones), ca.SX(0.0)
-    candidates: list[tuple[int, ca.SX, ca.SX]] = [
-        (m - 1, ca.SX(2.0), source.alphas[m - 1](psi[m - 1]) > 0)
-    ]
+    alpha_last = source.alphas[m - 1](psi[m - 1])
+    candidates: list[tuple[int, ca.SX, ca.SX]] = [(m - 1, ca.SX(2.0), alpha_last > 0)]
     for i in range(m - 1, 0, -1):  # eq. (31), psi index i-1, alpha index i (0-based i-1)
         alpha = source.alphas[i - 1]
         Lf_psi = psi[i] - alpha(psi[i - 1])  # psi_i = L_f psi_{i-1} + alpha_i(psi_{i-1})
@@ -48,7 +47,7 @@ def remark2_delta_expr(
         for k in range(1, MAX_DOUBLINGS + 1):
             delta = ca.SX(ones)
             delta[index] = factor**k
-            value = b_F_of(delta)
+            value = b_F_of(delta)  # candidates share their delta-free terms (cse)
             open_ = ca.logic_and(valid, ca.logic_not(found))
             better = ca.logic_and(open_, value > best_value)
             best = ca.if_else(better, delta, best)

@@ -83,6 +83,8 @@ class FilterStep:
         n, q, nz, k: states, inputs, decision variables (u and extra), rows.
         params: the parameter blocks of ``p`` in order; settings: the entries of ``s``.
         row_names: k labels.
+        hessian: (nz, nz) the cost Hessian H, constant (the weight and the extra
+            variables' weights are fixed at construction); the step also outputs it.
     """
 
     function: ca.Function
@@ -96,6 +98,7 @@ class FilterStep:
     params: tuple[ParamBlock, ...]
     settings: tuple[Setting, ...]
     row_names: tuple[str, ...]
+    hessian: np.ndarray
 
     @property
     def n_params(self) -> int:
@@ -291,5 +294,5 @@ class QPBuilder:
         )  # fmt: skip
         return FilterStep(
             function, post_function, self.diag, post, self.n, q, nz, k, tuple(p_blocks),
-            tuple(settings), tuple(r.name for r in self._rows),
+            tuple(settings), tuple(r.name for r in self._rows), np.array(H, dtype=float),
         )  # fmt: skip

@@ -356,19 +356,24 @@ def _step_function(
         layout.add("u", u)
         layout.add("u_nom", u_nom)
     else:
-        u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
+        u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
         n_z, k = step.nz, step.k
         box = w[p_c : p_c + 4 * q]
         lo, hi = box[:q], box[q : 2 * q]
         t = w[p_c + 4 * q]
         rest = w[p_c + 4 * q + 1 :]
+        # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
+        H = step.hessian
+        diagonal = bool(np.all(np.diag(np.diag(H)) == H))
+        h_sparsity = ca.Sparsity.diag(n_z) if diagonal else ca.Sparsity.dense(n_z, n_z)
         solver = ca.conic(
             "filter_qp",
             "daqp",
-            {"h": ca.Sparsity.dense(n_z, n_z), "a": ca.Sparsity.dense(k, n_z)},
+            {"h": h_sparsity, "a": ca.Sparsity.dense(k, n_z)},
             {"error_on_fail": False},
         )
-        sol = solver(h=H, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
+        h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
+        sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
                      ubx=bupper[:n_z])  # fmt: skip
         z_qp = sol["x"]
         # A verified point is clipped into the box (removes round-off only), as the driver does.
@@ -378,7 +383,7 @@ def _step_function(
                                   rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
         for name, expr in (
             ("u", u), ("u_nom", u_nom), ("z", z_qp), ("lam_a", sol["lam_a"]),
-            ("lam_x", sol["lam_x"]), ("H", H), ("f", f), ("At", At), ("blower", blower),
+            ("lam_x", sol["lam_x"]), ("f", f), ("At", At), ("blower", blower),
             ("bupper", bupper), ("use_qp", use_qp), ("flags", flags), ("diag", diag),
             ("post", post),
         ):  # fmt: skip

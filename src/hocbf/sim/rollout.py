@@ -439,7 +439,7 @@ class _Run:
         L, nz, k = out.shape[0], step.nz, step.k
         blower, bupper = layout.take("blower", out), layout.take("bupper", out)
         return {
-            "H": layout.take("H", out).reshape(L, nz, nz),
+            "H": np.broadcast_to(step.hessian, (L, nz, nz)),
             "f": layout.take("f", out),
             "A": layout.take("At", out).reshape(L, k, nz),
             "c": blower[:, nz:],

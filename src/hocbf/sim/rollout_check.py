@@ -113,6 +113,9 @@ class InfoTable:
         if not present.any():
             return
         col = self._column(key, values[int(np.argmax(present))])
+        if present.all():  # the usual case: a contiguous block, no index arrays
+            col[start : start + len(present)] = values
+            return
         idx = start + np.flatnonzero(present)
         col[idx] = values[present]
 
