@@ -68,6 +68,8 @@ def run_bench(
     result["targets"] = _targets(result["cases"]) + _daqp_ratio_target(result["cases"])
     result["export"] = _export_row(problems["arm1"], quick)
     result["robots"] = robots.panda_rows(100 if quick else 3000)
+    result["type2_overlap"] = studies.type2_overlap_steps(100 if quick else 2000)
+    result["targets"] += _overlap_targets(result["type2_overlap"])
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
     result["scaling"] = {
@@ -104,6 +106,15 @@ def _daqp_ratio_target(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         "statistic": "median_us", "value_us": step["median_us"], "limit_us": limit,
         "met": bool(step["median_us"] <= limit),
     }]  # fmt: skip
+
+
+def _overlap_targets(row: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 10: a Type-2 overlap step (joint QP feasible) <= 15 us median, p99 <= 40 us."""
+    return [
+        {"case": "arm case 2 Type-2, overlap steps", "statistic": stat, "value_us": row[stat],
+         "limit_us": limit, "met": bool(row[stat] <= limit)}
+        for stat, limit in (("median_us", 15.0), ("p99_us", 40.0))
+    ]  # fmt: skip
 
 
 def _export_row(problem: Problem, quick: bool) -> dict[str, Any]:

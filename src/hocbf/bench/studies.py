@@ -149,6 +149,27 @@ def rollout_per_step(duration: float) -> list[dict[str, Any]]:
     return rows
 
 
+def type2_overlap_steps(n: int) -> dict[str, Any]:
+    """The paper's Type-2 filter (case 2, QP 60) at n seeded states where both activation
+    sets hold and the joint QP is feasible (issue 10: <= 15 us median, p99 <= 40 us)."""
+    from hocbf.qp import QPStatus
+    from hocbf.scenarios import get_scenario
+
+    flt = get_scenario("case2").safety_filter("proposed")
+    rng = np.random.default_rng(0)
+    states: list[tuple[np.ndarray, np.ndarray]] = []
+    tried = 0
+    while len(states) < n and tried < 200 * n:
+        tried += 1
+        q = rng.uniform([-0.2, -0.6, 0.0], [1.2, 0.6, 1.6])
+        x, u = np.r_[q, rng.normal(scale=2.0, size=3)], rng.uniform(-1, 1, 3)
+        res = flt.solve(0.0, x, u)
+        if res.status is QPStatus.OVERLAP and res.info["qp_status"] is QPStatus.OPTIMAL:
+            states.append((x, u))
+    times, _ = time_calls(flt.solve, [(0.0, x, u) for x, u in states])
+    return {"states": len(states), "tried": tried, **summary_us(times)}
+
+
 # --- scaling -----------------------------------------------------------------------------
 
 

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 KINDS = ("float", "bool", "int", "code")
+_CACHE_LIMIT = 4096  # distinct flag/code combinations kept per entry
 
 
 @dataclass(frozen=True)
@@ -98,14 +99,35 @@ def _reader(e: Entry) -> Any:
     if e.kind == "float":
         return (lambda v, a: v[i]) if e.scalar else (lambda v, a: a[i:j])
     if e.kind == "bool":
-        return (lambda v, a: v[i] > 0.5) if e.scalar else (lambda v, a: a[i:j] > 0.5)
+        return (lambda v, a: v[i] > 0.5) if e.scalar else _cached(i, j, None)
     if e.kind == "int":
         return lambda v, a: int(v[i])
     table = ("", *e.names)  # code -1 -> ""
     if e.scalar:
         return lambda v, a: table[int(v[i]) + 1]
     width = max(len(n) for n in table) or 1
-    return lambda v, a: np.array([table[int(c) + 1] for c in v[i:j]], dtype=f"<U{width}")
+    return _cached(i, j, lambda key: [table[int(c) + 1] for c in key], f"<U{width}")
+
+
+def _cached(i: int, j: int, convert: Any, dtype: Any = bool) -> Any:
+    """A reader of entries i:j through a cache of read-only arrays: flags and codes take
+    few distinct values, so one array serves every step that repeats them."""
+    cache: dict[tuple[float, ...], np.ndarray] = {}
+
+    def read(v: list[float], a: np.ndarray) -> np.ndarray:
+        key = tuple(v[i:j])
+        hit = cache.get(key)
+        if hit is None:
+            if dtype is bool:
+                hit = np.array([c > 0.5 for c in key], dtype=bool)
+            else:
+                hit = np.array(convert(key), dtype=dtype)
+            hit.setflags(write=False)
+            if len(cache) < _CACHE_LIMIT:
+                cache[key] = hit
+        return hit
+
+    return read
 
 
 def _typed(e: Entry, v: Any) -> Any:
