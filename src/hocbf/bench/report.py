@@ -48,7 +48,7 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
         verdict = "met" if t["met"] else f"MISSED by {t['value_us'] - t['limit_us']:.1f} us"
         w(
             f"  {t['case']}: {t['statistic']} = {t['value_us']:.1f} us "
-            f"(target < {t['limit_us']:.0f} us): {verdict}\n"
+            f"(target < {t['limit_us']:.1f} us): {verdict}\n"
         )
     ex = result.get("export")
     if ex:
