@@ -111,8 +111,8 @@ def general_feasibility(p: Problem) -> Step:
 
 
 def _rows(p: Problem, kind: str) -> reference.Rows:
-    if p.kind == "di":
-        return reference.di_plain_rows if kind == "plain" else reference.di_fg_rows
+    if p.kind == "di" and kind == "plain":
+        return reference.di_plain_rows
     if kind == "plain":
         return reference.casadi_plain_rows(p)
     return reference.casadi_fg_rows(feasibility(p))

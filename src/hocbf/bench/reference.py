@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hocbf.bench.problems import DI_DISCS, DI_GAINS, DI_U, Problem
+from hocbf.bench.problems import DI_DISCS, DI_GAINS, Problem
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 
 Rows = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -37,34 +37,6 @@ def di_plain_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     psi1 = 2 * d @ v + k1 * b
     c = -(2 * v @ v + k1 * 2 * d @ v + k2 * psi1)
     return (2 * d)[None, :], np.array([c])
-
-
-def di_fg_rows(x: np.ndarray, k_F0: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """QP (20) rows of the first disc, with b_F of eq. (18) for |u_i| <= U, by hand.
-
-    A timing baseline: what a user would write in NumPy, the k_F of QP (22) included.
-    """
-    (center, _), (k1, k2), U = DI_DISCS[0], DI_GAINS, DI_U
-    A, c = di_plain_rows(x)
-    d, v = x[:2] - np.asarray(center), x[2:]
-    b_F = -c[0] + U * np.abs(A[0]).sum()
-    Lf = 2 * (k1 + k2) * v @ v + 2 * k1 * k2 * d @ v + 2 * U * np.sign(d) @ v
-    Lg = 4 * v + 2 * (k1 + k2) * d
-    k_F = _gain_22(k_F0, b_F, Lf, Lg, A[0], -c[0], -U * np.ones(2), U * np.ones(2))
-    return np.vstack([A, Lg]), np.array([c[0], -(Lf + k_F * b_F)])
-
-
-def _gain_22(k0, aF, drift, Lg, a, R, lo, hi):
-    """QP (22) in closed form for alpha_F = identity (k0 when b_F <= 0)."""
-    if not aF > 0:
-        return k0
-    k = max(k0, 0.0)
-    tol = 1e-12
-    s_Lg = np.sign(Lg) * (np.abs(Lg) > tol * max(1.0, np.abs(Lg).max()))
-    s_a = np.sign(a) * (np.abs(a) > tol * max(1.0, np.abs(a).max()))
-    for i in np.flatnonzero(s_Lg * s_a < 0):
-        k = max(k, (Lg[i] * R / a[i] - drift) / aF)
-    return max(k, (np.minimum(-Lg * lo, -Lg * hi).sum() - drift) / aF)
 
 
 def casadi_plain_rows(problem: Problem) -> Rows:

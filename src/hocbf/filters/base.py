@@ -93,9 +93,11 @@ class SafetyFilter:
     @cached_property
     def _settings(self) -> np.ndarray:
         array = np.array([s.default for s in self.step.settings], dtype=float)
-        # a combinator's sub-filters write their live settings into this array too
-        for sub, index in self.__dict__.get("_sub_settings", ()):
-            sub._sinks.append((array, index))
+        # a setting owned by another filter (a sub-filter of a combinator) is written here
+        # too when that filter's attribute is assigned
+        for s in self.step.settings:
+            if s.owner is not None and s.owner is not self:
+                s.owner._sinks.append((array, {s.name: s.index}))
         return array
 
     @cached_property

@@ -21,6 +21,7 @@ from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.filters.step import FilterStep
 from hocbf.qp import QP, QPSolution, QPStatus, closest_least_violation, solve_qp
 from hocbf.qp.fast import PreparedQP
+from hocbf.qp.problem import drop_vacuous_rows
 from hocbf.qp.solve import OPTIMAL_REASON
 
 NOT_ACTIVE_REASON = "no QP at this step: no activation set holds the state (u = clip(u_nom))"
@@ -119,14 +120,15 @@ class StepDriver:
                 info.update(qp_status=QPStatus.OPTIMAL, solver_reason=OPTIMAL_REASON,
                             residual=qp.residual, fallback=False, worst_violation=0.0)  # fmt: skip
                 return z, QPStatus.OPTIMAL
-        # verified again from a copy without the switched-off rows (c = -inf: inactive
-        # Type-2 sub-filters), which no certificate or fallback needs to see
-        snapshot = binding_rows(qp.snapshot())
-        return interpret(snapshot, solve_qp(snapshot, self.solver), policy, info)
+            solution = qp.solution()  # DAQP's own answer, verified (no second solve)
+        else:
+            solution = solve_qp(qp.snapshot(), self.solver)
+        # switched-off Type-2 rows are not part of what a fallback or an error reports
+        return interpret(drop_vacuous_rows(qp.snapshot()), solution, policy, info)
 
     def _non_finite(self, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
         """FAILED naming the non-finite rows; the fallback drops them (documented)."""
-        qp = binding_rows(self.qp.snapshot())
+        qp = drop_vacuous_rows(self.qp.snapshot())
         bad = ~(np.isfinite(qp.A).all(axis=1) & np.isfinite(qp.c))
         names = [qp.row_label(i) for i in np.flatnonzero(bad)]
         what = ", ".join(names) if names else "the cost or a switching quantity (activation)"
@@ -138,16 +140,6 @@ class StepDriver:
         info.update(qp_status=QPStatus.FAILED, solver_reason=reason, residual=math.nan,
                     fallback=True, worst_violation=float(worst))  # fmt: skip
         return z, QPStatus.FAILED
-
-
-def binding_rows(qp: QP) -> QP:
-    """``qp`` without its switched-off rows ``0 z >= -inf`` (never violated); a row whose
-    c overflowed to -inf with a non-zero a stays (it is non-finite data)."""
-    keep = ~(np.isneginf(qp.c) & (qp.A == 0).all(axis=1))
-    if keep.all():
-        return qp
-    names = tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k) if qp.row_names else ()
-    return QP(qp.H, qp.q, np.ascontiguousarray(qp.A[keep]), qp.c[keep], qp.lower, qp.upper, names)
 
 
 def interpret(

@@ -177,7 +177,7 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         for row, feas, terms, b_F_fn in self._parts:
             source = feas.source
             t, x, p = builder.barrier_args(row)
-            k_F0 = builder.setting(f"k_F0/{row.name}", self._k_F0)
+            k_F0 = builder.setting(f"k_F0/{row.name}", self._k_F0, owner=self)
             psi_source = source.psi_function(t, x, p, ca.DM.ones(source.relative_degree))
             delta, fired = remark2_delta_expr(
                 lambda d, t=t, x=x, p=p, fn=b_F_fn: fn(t, x, p, d, sym.lower, sym.upper),

@@ -69,6 +69,7 @@ class Setting:
     name: str
     index: int
     default: float
+    owner: Any = field(default=None, compare=False)  # the filter whose attribute it is
 
 
 @dataclass(frozen=True)
@@ -171,19 +172,13 @@ class QPBuilder:
         p = self.params(owner or barrier.name, barrier.n_params)
         return self.sym.t, self.sym.x, p
 
-    def setting(self, name: str, default: float) -> ca.SX:
-        """A live setting's symbol (an entry of ``s``), ``default`` its initial value."""
+    def setting(self, name: str, default: float, owner: Any = None) -> ca.SX:
+        """A live setting's symbol (an entry of ``s``), ``default`` its initial value;
+        ``owner`` is the filter whose attribute it is (a sub-filter inside a combinator)."""
         symbol = ca.SX.sym(name)
-        self._settings.append((Setting(name, len(self._settings), float(default)), symbol))
+        entry = Setting(name, len(self._settings), float(default), owner)
+        self._settings.append((entry, symbol))
         return symbol
-
-    def settings_since(self, count: int) -> dict[str, int]:
-        """Name -> index in ``s`` of the settings added after the first ``count``."""
-        return {s.name: s.index for s, _ in self._settings[count:]}
-
-    @property
-    def n_settings(self) -> int:
-        return len(self._settings)
 
     def require_finite(self, expr: Any) -> None:
         """A quantity the step decides with (a Type-2 activation edge): NaN or inf there

@@ -93,17 +93,14 @@ class Type2Filter(SafetyFilter):
         sym = builder.sym
         edges = self._edges(sym.x)
         builder.require_finite(edges)
-        active, sub_settings = [], []
+        active = []
         for i, sub in enumerate(self.filters):
             row = sub.row if isinstance(sub, FeasibilityGuaranteedFilter) else sub.barriers[0]
             b = row.value_function(*builder.barrier_args(row))
             on = ca.logic_and(b >= 0, b <= edges[i])
             active.append(on)
             builder.mask = on
-            before = builder.n_settings
             sub.add_terms(builder)
-            sub_settings.append((sub, builder.settings_since(before)))
-        self._sub_settings = sub_settings
         builder.mask = None
         mask = ca.vertcat(*active)
         n_active = ca.sum1(mask)

@@ -189,6 +189,17 @@ class QP:
         return cls(H_, q_, A_, c_, lower_, upper_, names)
 
 
+def drop_vacuous_rows(qp: QP) -> QP:
+    """``qp`` without its switched-off rows ``0 u >= -inf`` (never violated: a combinator
+    such as the Type-2 filter keeps a fixed size with them). A row whose c is -inf with a
+    non-zero a stays: that is non-finite data, which verification names."""
+    keep = ~(np.isneginf(qp.c) & (qp.A == 0).all(axis=1))
+    if keep.all():
+        return qp
+    names = tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k) if qp.row_names else ()
+    return QP(qp.H, qp.q, np.ascontiguousarray(qp.A[keep]), qp.c[keep], qp.lower, qp.upper, names)
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class QPSolution:
     """Verified result of :func:`hocbf.qp.solve_qp`.

@@ -6,7 +6,7 @@ import math
 
 from hocbf.errors import ArgumentTypeError
 from hocbf.qp.backends import RawFlag, RawResult, solve_raw
-from hocbf.qp.problem import QP, QPSolution, QPStatus
+from hocbf.qp.problem import QP, QPSolution, QPStatus, drop_vacuous_rows
 from hocbf.qp.verify import PRIMAL_TOL, data_fault, min_worst_violation, residual, worst_row
 
 # Constant text on the hot path: formatting a float costs about a microsecond per step.
@@ -39,6 +39,7 @@ def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
         raise ArgumentTypeError(
             f"qp must be a hocbf.qp.QP (build one with QP.checked), got {type(qp).__name__}"
         )
+    qp = drop_vacuous_rows(qp)
     fault = data_fault(qp)
     if fault is not None:
         return _bad_data(fault, solver, None)
@@ -54,7 +55,9 @@ def verify(qp: QP, raw: RawResult, solver: str, checked: bool = False) -> QPSolu
     """Turn a backend's unverified claim about ``qp`` into a :class:`QPSolution` (rules above).
 
     ``checked=True`` says :func:`data_fault` already passed (skips repeating it).
+    Switched-off rows ``0 u >= -inf`` are left out (:func:`drop_vacuous_rows`).
     """
+    qp = drop_vacuous_rows(qp)
     if not checked:
         fault = data_fault(qp)
         if fault is not None:

@@ -39,7 +39,7 @@ from hocbf.errors import DimensionError, HocbfError
 from hocbf.qp.backends import RawFlag, solve_daqp
 
 # ROW_NORM_FLOOR and row_scales live in problem.py (backends need them) but belong here.
-from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPError, row_scales  # noqa: F401
+from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPError, drop_vacuous_rows, row_scales  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -244,6 +244,7 @@ def min_worst_violation(qp: QP) -> float:
     """
     if np.any(qp.lower > qp.upper):
         return math.inf
+    qp = drop_vacuous_rows(qp)
     _require_finite(qp)
     closed = _closed_form_least_violation(qp)
     return least_violation(qp)[1] if closed is None else closed
@@ -266,6 +267,7 @@ def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
     """
     if np.any(qp.lower > qp.upper):
         raise VerificationError("the box is empty (lower > upper); nothing can be bounded")
+    qp = drop_vacuous_rows(qp)  # same point dimension: only rows go
     _require_finite(qp)
     # With a closed-form optimum the LP point is needed only if the relaxed QP fails.
     s_lv = _closed_form_least_violation(qp)
