@@ -8,10 +8,12 @@ Step outputs: (H, f, At, blower, bupper, mode, u_pass, flags, diag)
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+import pytest
 
 import hocbf
 from hocbf.core.energy_barrier import EnergyBarrier
@@ -325,3 +327,30 @@ def _reference(standin: StandIn, out: list[np.ndarray]) -> tuple[np.ndarray, int
     if flags[0].item() != 0:
         code = CODES[QPStatus.OVERLAP]
     return u, code
+
+
+needs_cc = pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and cc"
+)
+
+
+def di_rows(n_rows: int, seed: int = 0) -> np.ndarray:
+    """Driver rows [t, x (4), u_nom (2), p (3)] around the obstacle at (0.3, 0.2), r 0.5."""
+    rng = np.random.default_rng(seed)
+    p = np.array([0.3, 0.2, 0.5]) + 0.1 * rng.normal(size=(n_rows, 3))
+    return np.column_stack(
+        [
+            rng.uniform(0, 5, n_rows),
+            rng.normal(size=(n_rows, 4)),
+            4 * rng.normal(size=(n_rows, 2)),
+            p,
+        ]
+    )
+
+
+def arm_rows(n_rows: int, seed: int = 0) -> np.ndarray:
+    """Driver rows [t, x (6), u_nom (3)]: joint angles and rates near the case-1 path."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform([-0.2, -0.6, 0.0], [1.2, 0.6, 1.6], size=(n_rows, 3))
+    qd = rng.normal(scale=1.0, size=(n_rows, 3))
+    return np.column_stack([rng.uniform(0, 8, n_rows), q, qd, 4 * rng.normal(size=(n_rows, 3))])

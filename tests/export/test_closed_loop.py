@@ -4,8 +4,7 @@ Python stand-in's u and status at every step, including where the filter acts.""
 from __future__ import annotations
 
 import numpy as np
-from conftest import needs_cc
-from export_standins import reference_rows
+from export_standins import needs_cc, reference_rows
 
 import hocbf
 from hocbf.export import run_driver

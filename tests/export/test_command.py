@@ -6,8 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import di_rows, needs_cc
-from export_standins import double_integrator, reference_rows
+from export_standins import di_rows, double_integrator, needs_cc, reference_rows
 
 from hocbf.cli import main
 from hocbf.export import Export, run_driver

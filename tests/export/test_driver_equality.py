@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import arm_rows, di_rows, needs_cc
-from export_standins import reference_rows
+from export_standins import arm_rows, di_rows, needs_cc, reference_rows
 
 from hocbf.export import run_driver
 

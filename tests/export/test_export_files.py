@@ -9,8 +9,7 @@ import subprocess
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import di_rows, needs_cc
-from export_standins import double_integrator
+from export_standins import di_rows, double_integrator, needs_cc
 
 from hocbf.errors import DimensionError
 from hocbf.export import DaqpNotFoundError, ExportError, export_c, locate_daqp, run_driver

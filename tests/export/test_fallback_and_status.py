@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import arm_rows, di_rows, needs_cc
-from export_standins import double_integrator, evaluate_rows, qp_of
+from export_standins import arm_rows, di_rows, double_integrator, evaluate_rows, needs_cc, qp_of
 from fallback_oracle import c_fallback
 
 from hocbf.export import build, export_c, run_driver

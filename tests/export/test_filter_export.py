@@ -6,8 +6,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import arm_rows, di_rows, needs_cc
-from export_standins import arm_qp55, double_integrator, reference_rows, reference_step
+from export_standins import (
+    arm_qp55,
+    arm_rows,
+    di_rows,
+    double_integrator,
+    needs_cc,
+    reference_rows,
+    reference_step,
+)
 
 from hocbf import InputBounds
 from hocbf.export import Export, ExportError, export_filter, run_driver, time_filter_export

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import arm_rows, di_rows, needs_cc
+from export_standins import arm_rows, di_rows, needs_cc
 
 from hocbf.export import run_driver
 

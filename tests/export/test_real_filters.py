@@ -2,7 +2,7 @@
 ``flt.solve`` (statuses identical; u to 1e-12 wherever the QP is solved)."""
 
 import numpy as np
-from conftest import arm_rows, needs_cc
+from export_standins import arm_rows, needs_cc
 
 import hocbf
 from hocbf.export import build, run_driver

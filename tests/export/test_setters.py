@@ -6,8 +6,7 @@ from __future__ import annotations
 import subprocess
 
 import numpy as np
-from conftest import di_rows, needs_cc
-from export_standins import double_integrator, reference_rows
+from export_standins import di_rows, double_integrator, needs_cc, reference_rows
 
 pytestmark = needs_cc
 

@@ -10,6 +10,7 @@ Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,8 @@ from hocbf.qp.problem import drop_vacuous_rows
 from hocbf.qp.solve import OPTIMAL_REASON
 
 NOT_ACTIVE_REASON = "no QP at this step: no activation set holds the state (u = clip(u_nom))"
+_NOT_ACTIVE = {"qp_status": QPStatus.NOT_ACTIVE, "solver_reason": NOT_ACTIVE_REASON,
+               "residual": math.nan, "fallback": False, "worst_violation": 0.0}  # fmt: skip
 
 
 class StepDriver:
@@ -42,7 +45,7 @@ class StepDriver:
         self, step: FilterStep, bounds: Any, settings: np.ndarray, solver: str, mode: CompileMode
     ) -> None:
         self.step, self.bounds, self.solver = step, bounds, solver
-        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True)
+        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True, compile=mode)
         outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
         self.fn = CompiledFunction(step.function, mode, inputs=(None,) * 8 + (settings,),
                                    outputs=outputs)  # fmt: skip
@@ -65,11 +68,12 @@ class StepDriver:
         self.lower[:], self.upper[:] = self.bounds.at(t)
         self.rates[0][:], self.rates[1][:] = self.bounds.rate(t)
 
-    def evaluate(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None) -> None:
+    def evaluate(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None) -> list[float]:
         """Write the step's inputs and evaluate it (the QP is then in ``self.qp``).
 
-        Raises NonFiniteInputError for a NaN or infinite x or u_nom (the step's finite
-        flag covers them, so the check costs nothing on a finite step).
+        Returns the step's flags [overlap, finite]. Raises NonFiniteInputError for a NaN
+        or infinite x or u_nom (the step's finite flag covers them, so the check costs
+        nothing on a finite step).
         """
         _write(self.x, x, "x")
         _write(self.u_nom, u_nom, "u_nom")
@@ -79,8 +83,10 @@ class StepDriver:
         if p is not None:
             self.p[:] = p
         self.fn.evaluate()
-        if self.flags[1] < 0.5:
+        flags = self.flags.tolist()
+        if flags[1] < 0.5:
             self.check_inputs()
+        return flags
 
     def check_inputs(self) -> None:
         """NonFiniteInputError if x or u_nom holds NaN or inf (after a non-finite step)."""
@@ -90,43 +96,60 @@ class StepDriver:
 
     def solve(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None,
               policy: OnInfeasible) -> FilterResult:  # fmt: skip
-        """One control step: u (q,), the verified status and the filter's info."""
-        self.evaluate(t, x, u_nom, p)
-        info = self.step.diagnostics.decode(self.diag)
-        q = self.step.q
-        overlap, finite = self.flags.tolist()
+        """One control step: u (q,), the verified status and the filter's info.
+
+        ``info`` is decoded when first read (:meth:`FilterResult.deferred`) from copies of
+        this step's diagnostics, so the buffers are free for the next step.
+        """
+        overlap, finite = self.evaluate(t, x, u_nom, p)
+        diag = self.diag.copy()
         if finite < 0.5:
-            z, status = self._non_finite(info)
+            z, status, common = self._non_finite()
         elif self.mode[0] < 0.5:
-            z = np.concatenate([self.u_pass, np.zeros(self.step.nz - q)])
-            status = QPStatus.NOT_ACTIVE
-            info.update(qp_status=status, solver_reason=NOT_ACTIVE_REASON, residual=math.nan,
-                        fallback=False, worst_violation=0.0)  # fmt: skip
+            z = np.concatenate([self.u_pass, np.zeros(self.step.nz - q)]) if (
+                q := self.step.q) < self.step.nz else self.u_pass.copy()  # fmt: skip
+            status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
+        elif self.solver == "daqp" and (z := self.qp.solve_point()) is not None:
+            status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
         else:
-            z, status = self._solve_qp(policy, info)
+            z, status, common = self._unsolved(policy)
         if overlap > 0.5:  # Type-2 overlap: the QP's own status stays in qp_status
             status = QPStatus.OVERLAP
+        post = None
         if self.post is not None:
             self.post.inputs[-1][:] = z
             self.post.evaluate()
-            info.update(self.step.post_diagnostics.decode(self.post.outputs[0]))
-        return FilterResult(z[:q] if z.shape[0] == q else z[:q].copy(), status, info)
+            post = self.post.outputs[0].copy()
+        q = self.step.q
+        u = z if z.shape[0] == q else z[:q].copy()
+        return FilterResult.deferred(u, status, partial(self._info, diag, common, post))
 
-    def _solve_qp(self, policy: OnInfeasible, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
+    def _info(self, diag: np.ndarray, common: Any, post: np.ndarray | None) -> dict[str, Any]:
+        """The step's info: its diagnostics, the QP outcome (``common``: the entries, or
+        the residual of a verified optimum) and the post diagnostics."""
+        info = self.step.diagnostics.decode(diag)
+        if isinstance(common, float):
+            info.update(qp_status=QPStatus.OPTIMAL, solver_reason=OPTIMAL_REASON,
+                        residual=common, fallback=False, worst_violation=0.0)  # fmt: skip
+        else:
+            info.update(common)
+        if post is not None:
+            info.update(self.step.post_diagnostics.decode(post))
+        return info
+
+    def _unsolved(self, policy: OnInfeasible) -> tuple[np.ndarray, QPStatus, dict[str, Any]]:
+        """A QP DAQP did not solve to a verified optimum, or another solver's answer."""
         qp = self.qp
         if self.solver == "daqp":
-            z = qp.solve_point()
-            if z is not None:
-                info.update(qp_status=QPStatus.OPTIMAL, solver_reason=OPTIMAL_REASON,
-                            residual=qp.residual, fallback=False, worst_violation=0.0)  # fmt: skip
-                return z, QPStatus.OPTIMAL
             solution = qp.solution()  # DAQP's own answer, verified (no second solve)
         else:
             solution = solve_qp(qp.snapshot(), self.solver)
         # switched-off Type-2 rows are not part of what a fallback or an error reports
-        return interpret(drop_vacuous_rows(qp.snapshot()), solution, policy, info)
+        common: dict[str, Any] = {}
+        z, status = interpret(drop_vacuous_rows(qp.snapshot()), solution, policy, common)
+        return z, status, common
 
-    def _non_finite(self, info: dict[str, Any]) -> tuple[np.ndarray, QPStatus]:
+    def _non_finite(self) -> tuple[np.ndarray, QPStatus, dict[str, Any]]:
         """FAILED naming the non-finite rows; the fallback drops them (documented)."""
         qp = drop_vacuous_rows(self.qp.snapshot())
         bad = ~(np.isfinite(qp.A).all(axis=1) & np.isfinite(qp.c))
@@ -137,9 +160,9 @@ class StepDriver:
         finite = QP(qp.H, np.nan_to_num(qp.q), qp.A[keep], qp.c[keep], qp.lower, qp.upper,
                     tuple(n for n, k in zip(qp.row_names, keep, strict=True) if k))  # fmt: skip
         z, worst = closest_least_violation(finite)
-        info.update(qp_status=QPStatus.FAILED, solver_reason=reason, residual=math.nan,
-                    fallback=True, worst_violation=float(worst))  # fmt: skip
-        return z, QPStatus.FAILED
+        common = dict(qp_status=QPStatus.FAILED, solver_reason=reason, residual=math.nan,
+                      fallback=True, worst_violation=float(worst))  # fmt: skip
+        return z, QPStatus.FAILED, common
 
 
 def interpret(
@@ -167,7 +190,7 @@ def interpret(
 
 
 def _write(buffer: np.ndarray, value: Any, what: str) -> None:
-    if type(value) is np.ndarray and value.shape == buffer.shape:
+    if value.__class__ is np.ndarray and value.shape == buffer.shape:
         buffer[:] = value
     else:
         buffer[:] = as_vector(value, buffer.shape[0], what)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,6 @@ class OnInfeasible(enum.Enum):
         return parse_option(cls, value, "on_infeasible")
 
 
-@dataclass(frozen=True)
 class FilterResult:
     """One control step of a safety filter.
 
@@ -32,9 +31,33 @@ class FilterResult:
         status: ``QPStatus.OPTIMAL`` (verified solution), ``INFEASIBLE`` (certified; ``u``
             is the fallback), ``FAILED`` (the solver misbehaved; ``u`` is the fallback) or
             ``NOT_ACTIVE`` (no QP was needed; ``u`` is the nominal input).
-        info: diagnostics, e.g. ``residual``, ``fallback``, ``worst_violation``, ``b``.
+        info: dict of diagnostics, e.g. ``residual``, ``fallback``, ``worst_violation``,
+            ``b`` (docs/diagnostics.md). A filter's step decodes it on first access, so a
+            control loop that reads only ``u`` and ``status`` does not pay for it.
     """
 
-    u: np.ndarray
-    status: QPStatus
-    info: dict[str, Any] = field(default_factory=dict)
+    __slots__ = ("u", "status", "_info", "_decode")
+
+    def __init__(self, u: np.ndarray, status: QPStatus, info: dict[str, Any] | None = None):
+        self.u, self.status = u, status
+        self._info = {} if info is None else info
+        self._decode: Callable[[], dict[str, Any]] | None = None
+
+    @classmethod
+    def deferred(
+        cls, u: np.ndarray, status: QPStatus, decode: Callable[[], dict[str, Any]]
+    ) -> FilterResult:
+        """A result whose ``info`` is ``decode()``, called once, on first access."""
+        result = cls.__new__(cls)
+        result.u, result.status, result._info, result._decode = u, status, None, decode
+        return result
+
+    @property
+    def info(self) -> dict[str, Any]:
+        if self._info is None:
+            self._info = self._decode()  # type: ignore[misc]
+            self._decode = None
+        return self._info
+
+    def __repr__(self) -> str:
+        return f"FilterResult(u={self.u!r}, status={self.status}, info={self.info!r})"
