@@ -106,8 +106,8 @@ class StepDriver:
         if finite < 0.5:
             z, status, common = self._non_finite()
         elif self.mode[0] < 0.5:
-            z = np.concatenate([self.u_pass, np.zeros(self.step.nz - q)]) if (
-                q := self.step.q) < self.step.nz else self.u_pass.copy()  # fmt: skip
+            z = np.zeros(self.step.nz)
+            z[: self.step.q] = self.u_pass
             status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
         elif self.solver == "daqp" and (z := self.qp.solve_point()) is not None:
             status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
@@ -140,10 +140,9 @@ class StepDriver:
     def _unsolved(self, policy: OnInfeasible) -> tuple[np.ndarray, QPStatus, dict[str, Any]]:
         """A QP DAQP did not solve to a verified optimum, or another solver's answer."""
         qp = self.qp
-        if self.solver == "daqp":
-            solution = qp.solution()  # DAQP's own answer, verified (no second solve)
-        else:
-            solution = solve_qp(qp.snapshot(), self.solver)
+        # DAQP's own answer is verified (no second solve); other solvers solve a copy
+        daqp = self.solver == "daqp"
+        solution = qp.solution() if daqp else solve_qp(qp.snapshot(), self.solver)
         # switched-off Type-2 rows are not part of what a fallback or an error reports
         common: dict[str, Any] = {}
         z, status = interpret(drop_vacuous_rows(qp.snapshot()), solution, policy, common)
