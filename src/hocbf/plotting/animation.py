@@ -12,23 +12,15 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from PIL import Image
 
-from hocbf.plotting.paths import draw_obstacles
+from hocbf.plotting.planar import GIF_DPI, draw_obstacles, frame_indices
 from hocbf.plotting.style import REFERENCE_COLOR, PlotError, method_style
 from hocbf.scenarios.run_result import RunResult
-
-GIF_DPI = 80
 
 
 class JointPositions(Protocol):
     """Anything that maps joint angles q to the (k, 2) positions of base, joints and tip."""
 
     def joint_positions(self, q: Any) -> np.ndarray: ...
-
-
-def frame_indices(n_samples: int, max_frames: int) -> np.ndarray:
-    """min(max_frames, n_samples) sample indices spread uniformly, first and last included."""
-    n = min(int(max_frames), int(n_samples))
-    return np.unique(np.round(np.linspace(0, n_samples - 1, n)).astype(int))
 
 
 def animate_arm(

@@ -7,16 +7,16 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 
+from hocbf.models.obstacles import Obstacle
+from hocbf.plotting.planar import draw_obstacles
 from hocbf.plotting.style import (
-    OBSTACLE_FACE,
     REFERENCE_COLOR,
     checked_runs,
     figure_and_axes,
     method_style,
 )
-from hocbf.scenarios.run_result import Obstacle, RunResult
+from hocbf.scenarios.run_result import RunResult
 
 
 def unique_obstacles(runs: Sequence[RunResult]) -> list[Obstacle]:
@@ -27,39 +27,6 @@ def unique_obstacles(runs: Sequence[RunResult]) -> list[Obstacle]:
             cx, cy = (float(v) for v in obs.center)
             seen.setdefault((cx, cy, float(obs.radius)), obs)
     return list(seen.values())
-
-
-def draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle], label: str | None = "obstacle") -> None:
-    """Shaded discs with a solid rim and their index (1-based, as b_1, b_2 in the paper)."""
-    for i, obs in enumerate(obstacles):
-        cx, cy = (float(v) for v in obs.center)
-        r = float(obs.radius)
-        ax.add_patch(
-            Circle(
-                (cx, cy),
-                r,
-                facecolor=OBSTACLE_FACE,
-                edgecolor=OBSTACLE_FACE,
-                alpha=0.3,
-                lw=1.5,
-                label=label if i == 0 else None,
-                zorder=1,
-            )
-        )
-        ax.add_patch(Circle((cx, cy), r, fill=False, edgecolor=OBSTACLE_FACE, lw=1.2, zorder=1))
-        if len(obstacles) > 1:
-            ax.annotate(
-                f"{i + 1}",
-                (cx + 0.71 * r, cy + 0.71 * r),
-                xytext=(3, 3),
-                textcoords="offset points",
-                ha="left",
-                va="bottom",
-                fontsize=9,
-                color=OBSTACLE_FACE,
-                fontweight="bold",
-                zorder=1,
-            )
 
 
 def draw_reference_and_start(ax: Axes, run: RunResult) -> None:

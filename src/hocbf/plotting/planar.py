@@ -17,18 +17,57 @@ from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 from PIL import Image
 
-from hocbf.plotting.animation import GIF_DPI, frame_indices
-from hocbf.plotting.paths import draw_obstacles
-from hocbf.plotting.style import INFEASIBLE_COLOR, PlotError, figure_and_axes
+from hocbf.models.obstacles import Obstacle
+from hocbf.plotting.style import INFEASIBLE_COLOR, OBSTACLE_FACE, PlotError, figure_and_axes
 from hocbf.plotting.trajectory import status_events
-from hocbf.scenarios.run_result import Obstacle
 from hocbf.sim.trajectory import Trajectory
 
 GIF_COLORS = 96  # palette size shared by all frames
+GIF_DPI = 80
 Disc = tuple[Sequence[float], float]
 Draw = Callable[[Axes, float, np.ndarray], Iterable[Artist] | None]
+
+
+def frame_indices(n_samples: int, max_frames: int) -> np.ndarray:
+    """min(max_frames, n_samples) sample indices spread uniformly, first and last included."""
+    n = min(int(max_frames), int(n_samples))
+    return np.unique(np.round(np.linspace(0, n_samples - 1, n)).astype(int))
+
+
+def draw_obstacles(ax: Axes, obstacles: Sequence[Obstacle], label: str | None = "obstacle") -> None:
+    """Shaded discs with a solid rim and their index (1-based, as b_1, b_2 in the paper)."""
+    for i, obs in enumerate(obstacles):
+        cx, cy = (float(v) for v in obs.center)
+        r = float(obs.radius)
+        ax.add_patch(
+            Circle(
+                (cx, cy),
+                r,
+                facecolor=OBSTACLE_FACE,
+                edgecolor=OBSTACLE_FACE,
+                alpha=0.3,
+                lw=1.5,
+                label=label if i == 0 else None,
+                zorder=1,
+            )
+        )
+        ax.add_patch(Circle((cx, cy), r, fill=False, edgecolor=OBSTACLE_FACE, lw=1.2, zorder=1))
+        if len(obstacles) > 1:
+            ax.annotate(
+                f"{i + 1}",
+                (cx + 0.71 * r, cy + 0.71 * r),
+                xytext=(3, 3),
+                textcoords="offset points",
+                ha="left",
+                va="bottom",
+                fontsize=9,
+                color=OBSTACLE_FACE,
+                fontweight="bold",
+                zorder=1,
+            )
 
 
 def plot_path(

@@ -7,17 +7,7 @@ from typing import Any
 import numpy as np
 
 from hocbf.sim.trajectory import Trajectory
-
-# Per-step diagnostics only some filters report: metric -> (info key, reduction). The
-# metric is None for a run whose filter does not report the key (or only NaN).
-OPTIONAL_METRICS: dict[str, tuple[str, str]] = {
-    "k_F_min": ("k_F", "min"),
-    "k_F_max": ("k_F", "max"),
-    "relaxed_steps": ("relaxed", "count"),  # SlackHOCBFFilter: condition (9) violated
-    "max_slack": ("slack", "max"),
-    "omega_min": ("omega", "min"),  # OptimalDecayFilter
-    "omega_max": ("omega", "max"),
-}
+from hocbf.studies.result import OPTIONAL_METRICS
 
 
 def run_metrics(

@@ -7,16 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from hocbf.qp import QPStatus
-from hocbf.sim.trajectory import Trajectory
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A disc the end effector must stay out of: centre (x, y) [m], radius [m]."""
-
-    center: tuple[float, float]
-    radius: float
+from hocbf.models.obstacles import Obstacle
+from hocbf.sim.trajectory import Trajectory, infeasible_steps
 
 
 @dataclass(frozen=True)
@@ -52,18 +44,4 @@ class RunResult:
         return infeasible_steps(self.trajectory)
 
 
-def infeasible_steps(traj: Trajectory) -> np.ndarray:
-    """(N,) bool: steps whose QP was certified infeasible (a Type-2 overlap counts when its
-    joint QP was)."""
-    status = traj.status
-    mask = np.array([s is QPStatus.INFEASIBLE for s in status], dtype=bool)
-    joint = traj.info.get("qp_status")
-    if joint is not None:
-        mask |= np.array(
-            [
-                s is QPStatus.OVERLAP and j is QPStatus.INFEASIBLE
-                for s, j in zip(status, joint, strict=True)
-            ],
-            dtype=bool,
-        )
-    return mask
+__all__ = ["Obstacle", "RunResult", "infeasible_steps"]

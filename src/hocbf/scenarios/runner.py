@@ -12,9 +12,10 @@ from hocbf.scenarios.metrics import run_metrics
 from hocbf.scenarios.run_result import RunResult, infeasible_steps
 from hocbf.sim.simulate import simulate
 from hocbf.sim.trajectory import Trajectory
+from hocbf.studies.result import HERMITE_FRACTIONS
 
 # b is also checked between samples, on the cubic Hermite interpolant of q (PAPER-NOTES 11)
-HERMITE_POINTS = (0.25, 0.5, 0.75)
+HERMITE_POINTS = HERMITE_FRACTIONS
 
 
 def run(

@@ -227,3 +227,20 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     return repr(value)
+
+
+def infeasible_steps(traj: Trajectory) -> np.ndarray:
+    """(N,) bool: steps whose QP was certified infeasible (a Type-2 overlap counts when its
+    joint QP was)."""
+    status = traj.status
+    mask = np.array([s is QPStatus.INFEASIBLE for s in status], dtype=bool)
+    joint = traj.info.get("qp_status")
+    if joint is not None:
+        mask |= np.array(
+            [
+                s is QPStatus.OVERLAP and j is QPStatus.INFEASIBLE
+                for s, j in zip(status, joint, strict=True)
+            ],
+            dtype=bool,
+        )
+    return mask

@@ -14,13 +14,20 @@ from typing import Any
 
 import numpy as np
 
-from hocbf.scenarios.metrics import OPTIONAL_METRICS
-from hocbf.scenarios.run_result import infeasible_steps
-from hocbf.scenarios.runner import HERMITE_POINTS
-from hocbf.sim.trajectory import Trajectory
+from hocbf.sim.trajectory import Trajectory, infeasible_steps
 
-# fractions of a step at which b is checked between samples
-HERMITE_FRACTIONS = HERMITE_POINTS
+# fractions of a step at which b is checked between samples (PAPER-NOTES 11)
+HERMITE_FRACTIONS = (0.25, 0.5, 0.75)
+# Per-step diagnostics only some filters report: metric -> (info key, reduction). The
+# metric is None for a run whose filter does not report the key (or only NaN).
+OPTIONAL_METRICS: dict[str, tuple[str, str]] = {
+    "k_F_min": ("k_F", "min"),
+    "k_F_max": ("k_F", "max"),
+    "relaxed_steps": ("relaxed", "count"),  # SlackHOCBFFilter: condition (9) violated
+    "max_slack": ("slack", "max"),
+    "omega_min": ("omega", "min"),  # OptimalDecayFilter
+    "omega_max": ("omega", "max"),
+}
 
 
 @dataclass(frozen=True)
