@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import hocbf
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 
 def main(out: Path) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from hocbf.reproduce import reproduce
+    from hocbf.paper.reproduce import reproduce
 
     try:
         reproduce(args.out, args.only)
@@ -20,7 +20,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _authority(args: argparse.Namespace) -> int:
-    from hocbf.studies import authority, authority_report
+    from hocbf.paper import authority, authority_report
 
     methods = dict(authority.METHODS)
     if args.methods:
@@ -41,9 +41,9 @@ def _authority(args: argparse.Namespace) -> int:
 def _stress(args: argparse.Namespace) -> int:
     if args.sweep == "authority":
         return _authority(args)
+    from hocbf.paper.figures.stress import STRESS_METRICS, plot_stress_map
+    from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep, summary_markdown, write_csv
     from hocbf.plotting import save
-    from hocbf.plotting.stress import STRESS_METRICS, plot_stress_map
-    from hocbf.studies.stress import SWEEPS, get_sweep, run_sweep, summary_markdown, write_csv
 
     try:
         sweeps = list(SWEEPS) if args.sweep == "all" else [get_sweep(args.sweep).name]

@@ -5,7 +5,7 @@ import numpy as np
 
 from hocbf import CompilableController, InputBounds
 from hocbf.controllers import PID, QuinticReference
-from hocbf.scenarios.arm import time_varying_bound, time_varying_bound_rate
+from hocbf.paper.scenarios.arm import time_varying_bound, time_varying_bound_rate
 
 
 def test_vectorised_quintic_reference_equals_the_scalar_one():

@@ -8,7 +8,7 @@ from export_standins import needs_cc, reference_rows
 
 import hocbf
 from hocbf.export import run_driver
-from hocbf.scenarios import get_scenario
+from hocbf.paper.scenarios import get_scenario
 
 pytestmark = needs_cc
 

@@ -47,7 +47,7 @@ def test_arm_type2_matches_python_on_5000_states(tmp_path):
 
 def test_arm_with_the_papers_time_varying_bound(arm_export):
     """u_max(t) = 3.5 + 1.5 cos(2 pi t / 5) and its rate, set per step (--bounds)."""
-    from hocbf.scenarios.arm import time_varying_bound, time_varying_bound_rate
+    from hocbf.paper.scenarios.arm import time_varying_bound, time_varying_bound_rate
 
     standin, export = arm_export
     rows = arm_rows(3000, seed=16)

@@ -18,7 +18,7 @@ from export_standins import (
 
 from hocbf import InputBounds
 from hocbf.export import Export, ExportError, export_filter, run_driver, time_filter_export
-from hocbf.scenarios.arm import time_varying_bound, time_varying_bound_rate
+from hocbf.paper.scenarios.arm import time_varying_bound, time_varying_bound_rate
 
 
 def _filter(standin, **extra):

@@ -7,7 +7,7 @@ from export_standins import arm_rows, needs_cc
 import hocbf
 from hocbf.export import build, run_driver
 from hocbf.models import double_integrator
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 CODES = {"OPTIMAL": 0, "INFEASIBLE": 1, "NOT_ACTIVE": 2, "FAILED": 3, "OVERLAP": 4}
 

@@ -177,7 +177,7 @@ def test_type2_overlap_matches_a_joint_qp_built_by_the_oracle():
 
 def test_compiled_says_whether_the_step_runs_as_c_code():
     from hocbf.core.compiled import find_compiler
-    from hocbf.scenarios.registry import get_scenario
+    from hocbf.paper.scenarios.registry import get_scenario
 
     sc = get_scenario("case1")
     vm = dataclasses.replace(sc, compile="vm")

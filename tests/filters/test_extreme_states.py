@@ -1,11 +1,6 @@
 """Filters at states of extreme scale never answer a violated OPTIMAL or leave the box."""
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-
-from fuzz_filters import run  # noqa: E402
+from hocbf.bench.fuzz_filters import run
 
 
 def test_extreme_states_give_no_wrong_optimal_and_no_input_outside_the_box():

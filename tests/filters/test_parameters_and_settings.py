@@ -6,7 +6,7 @@ import pytest
 import hocbf
 from hocbf.errors import DimensionError, NonFiniteInputError, ReadOnlySettingError
 from hocbf.models import disc_obstacle, double_integrator
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 DI = double_integrator(2)
 BOX = hocbf.InputBounds([-1.5, -1.5], [1.5, 1.5])

@@ -1,7 +1,7 @@
 """Random QPs of the hard kinds, and an independent judge of a solver's answer.
 
 Shared by the property tests (tests/qp/test_qp_properties.py, driven by hypothesis) and
-the fuzz benchmark (benchmarks/fuzz.py, driven by a seeded NumPy generator). Every case
+the fuzz benchmark (`tests/qp/fuzz_qp.py`, driven by a seeded NumPy generator). Every case
 is a plain :class:`hocbf.qp.QP` (not ``QP.checked``), so non-finite data reach the solver.
 
 The judge never calls hocbf's verification code: it recomputes the documented violation

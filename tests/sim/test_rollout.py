@@ -9,7 +9,7 @@ from hocbf import NotCompilableError, QPStatus, rollout, rollout_batch, simulate
 from hocbf.controllers import PID
 from hocbf.filters.type2_filter import symbolic_activation
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 STATE_TOL = 1e-8
 

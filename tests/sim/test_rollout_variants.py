@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hocbf import rollout, simulate
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 
 @pytest.mark.parametrize(

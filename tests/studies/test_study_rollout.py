@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hocbf.scenarios.point_mass import EXAMPLE, run_point_mass
+from hocbf.paper.scenarios.point_mass import EXAMPLE, run_point_mass
 from hocbf.studies.rollout import measure, start_margins, starts_where_theorem1_applies
 
 

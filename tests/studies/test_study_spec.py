@@ -184,7 +184,7 @@ def test_every_family_default_is_in_its_domain():
 
 
 def test_arm_defaults_are_the_papers_case_2():
-    from hocbf.scenarios import get_scenario
+    from hocbf.paper.scenarios import get_scenario
 
     built, case2 = build_arm(defaults(ARM)), get_scenario("case2")
     for field in ("barriers", "u_max", "reference_duration", "duration", "dt", "qd0", "q_goal"):

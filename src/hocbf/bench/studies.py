@@ -43,7 +43,7 @@ _ROLLOUT = """
 import json, resource, time
 import numpy as np
 import hocbf
-from hocbf.scenarios import get_scenario
+from hocbf.paper.scenarios import get_scenario
 sc = get_scenario("case1")
 flt = sc.safety_filter("proposed")
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -113,7 +113,7 @@ def reproduce_wall() -> dict[str, Any]:
 def rollout_per_step(duration: float) -> list[dict[str, Any]]:
     """Closed-loop cost per step on the arm's case 1: ``hocbf.simulate`` unfiltered and
     with QP (55), and the compiled ``hocbf.rollout`` with QP (55) where it exists."""
-    from hocbf.scenarios import get_scenario
+    from hocbf.paper.scenarios import get_scenario
 
     sc = get_scenario("case1")
     runs = [("hocbf.simulate", hocbf.simulate, "unfiltered")]
@@ -152,8 +152,8 @@ def rollout_per_step(duration: float) -> list[dict[str, Any]]:
 def type2_overlap_steps(n: int) -> dict[str, Any]:
     """The paper's Type-2 filter (case 2, QP 60) at n seeded states where both activation
     sets hold and the joint QP is feasible (issue 10: <= 15 us median, p99 <= 40 us)."""
+    from hocbf.paper.scenarios import get_scenario
     from hocbf.qp import QPStatus
-    from hocbf.scenarios import get_scenario
 
     flt = get_scenario("case2").safety_filter("proposed")
     rng = np.random.default_rng(0)
@@ -229,7 +229,7 @@ def scaling_horizon(durations: tuple[float, ...]) -> list[dict[str, Any]]:
     """Closed-loop cost and trajectory size over the horizon: ``hocbf.simulate`` on the
     double integrator with QP (20), and ``hocbf.rollout`` (where it exists) on the arm's
     case 1 with QP (55), whose PID it can compile."""
-    from hocbf.scenarios import get_scenario
+    from hocbf.paper.scenarios import get_scenario
 
     system, barriers = ring_barriers(1)
     box = InputBounds([-2.0, -2.0], [2.0, 2.0])

@@ -20,7 +20,7 @@ from typing import Any
 from hocbf.errors import HocbfError
 from hocbf.export.contract import ExportError
 
-# Built-in names -> (scenario, method) of hocbf.scenarios.
+# Built-in names -> (scenario, method) of hocbf.paper.scenarios.
 BUILT_IN = {
     "arm-qp55": ("case1", "proposed"),  # QP (55): one obstacle, feasibility-guaranteed
     "arm-qp13": ("case1", "no_feasibility_constraint"),  # QP (13) on the arm
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
 
 def built_in(key: str) -> Any:
     """The filter of a built-in name (:data:`BUILT_IN`)."""
-    from hocbf.scenarios import get_scenario
+    from hocbf.paper.scenarios import get_scenario
 
     scenario, method = BUILT_IN[key]
     return get_scenario(scenario).safety_filter(method)

@@ -183,7 +183,7 @@ QUADPROG_MAX_COND = 1e15
 QUADPROG_MAX_MAGNITUDE = 1e100
 """quadprog is not called when, after the scaling below, an entry of q, c or a finite
 bound exceeds this in magnitude: its Goldfarb-Idnani loop squares such numbers, gets
-inf/NaN step lengths and then never terminates (found by benchmarks/fuzz.py: H = 1e-300,
+inf/NaN step lengths and then never terminates (found by `tests/qp/fuzz_qp.py`: H = 1e-300,
 q = 0.19 loops forever; there is no iteration limit and Ctrl-C cannot stop it)."""
 
 

@@ -17,10 +17,10 @@ import numpy as np
 from hocbf.core.energy_barrier import EnergyBarrier
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 from hocbf.filters.type2_filter import Type2Filter
-from hocbf.scenarios import arm, point_mass
-from hocbf.scenarios.registry import OBSTACLE_1, OBSTACLE_2, get_scenario
-from hocbf.scenarios.run_result import Obstacle, RunResult
-from hocbf.scenarios.runner import measure as measure_arm
+from hocbf.paper.scenarios import arm, point_mass
+from hocbf.paper.scenarios.registry import OBSTACLE_1, OBSTACLE_2, get_scenario
+from hocbf.paper.scenarios.run_result import Obstacle, RunResult
+from hocbf.paper.scenarios.runner import measure as measure_arm
 from hocbf.sim.trajectory import Trajectory
 from hocbf.studies.family import Family, Inputs
 from hocbf.studies.parameters import NON_NEGATIVE, POSITIVE, Domain, Parameter

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from hocbf.errors import HocbfError, NotCompilableError
+from hocbf.paper.scenarios.run_result import RunResult, infeasible_steps
 from hocbf.qp import QPStatus
-from hocbf.scenarios.run_result import RunResult, infeasible_steps
 from hocbf.studies.engine import Engine, build, run_one
 from hocbf.studies.families import as_study_result, start_margins  # noqa: F401 (re-export)
 from hocbf.studies.parameters import Number

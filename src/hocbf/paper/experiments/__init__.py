@@ -1,0 +1,1 @@
+"""Measurements behind docs/findings.md, each run as ``python -m hocbf.paper.experiments.NAME``."""

@@ -1,0 +1,90 @@
+"""Run a scenario with a method and measure it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from hocbf.paper.scenarios.arm import ArmScenario
+from hocbf.paper.scenarios.metrics import run_metrics
+from hocbf.paper.scenarios.run_result import RunResult, infeasible_steps
+from hocbf.sim.simulate import simulate
+from hocbf.sim.trajectory import Trajectory
+from hocbf.studies.result import HERMITE_FRACTIONS
+
+# b is also checked between samples, on the cubic Hermite interpolant of q (PAPER-NOTES 11)
+HERMITE_POINTS = HERMITE_FRACTIONS
+
+
+def run(
+    scenario: ArmScenario, method: str, progress: Callable[[int, int], None] | None = None
+) -> RunResult:
+    """Simulate ``scenario`` under ``method`` and compute its metrics."""
+    flt = scenario.safety_filter(method)
+    traj = simulate(
+        scenario.arm.system,
+        scenario.controller(),
+        flt,
+        x0=scenario.x0,
+        dt=scenario.dt,
+        duration=scenario.duration,
+        progress=progress,
+    )
+    return measure(scenario, method, traj)
+
+
+def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
+    """The metrics of ``traj``, a run of ``scenario`` under ``method`` (from any engine)."""
+    q, qd = traj.x[:, :3], traj.x[:, 3:]
+    ee = _end_effector(scenario, q)
+    q_ref = scenario.reference().path(traj.t)
+    b = np.column_stack([_disc(ee, o.center, o.radius) for o in scenario.obstacles])
+    between = hermite_between(q, qd, scenario.dt)
+    ee_between = _end_effector(scenario, between)
+    b_between = np.vstack(
+        [b, np.column_stack([_disc(ee_between, o.center, o.radius) for o in scenario.obstacles])]
+    )
+    psi1 = np.column_stack([_psi1(bar, traj.x) for bar in scenario.position_barriers])
+    bounds = scenario.bounds()
+    lower, upper = (np.array(v) for v in zip(*(bounds.at(t) for t in traj.t[:-1]), strict=True))
+    infeasible = infeasible_steps(traj)
+    metrics = run_metrics(traj, b_between, psi1, q_ref, infeasible)
+    return RunResult(
+        scenario=scenario.name,
+        method=method,
+        trajectory=traj,
+        obstacles=scenario.obstacles,
+        b=b,
+        psi1=psi1,
+        ee=ee,
+        ee_ref=_end_effector(scenario, q_ref),
+        lower=lower,
+        upper=upper,
+        metrics=metrics,
+    )
+
+
+def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
+    sym = ca.SX.sym("q", 3)
+    fn = ca.Function("ee", [sym], [scenario.arm.end_effector(sym)]).map(q.shape[0])
+    return np.asarray(fn(q.T)).T
+
+
+def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndarray:
+    return np.sum((ee - np.asarray(center)) ** 2, axis=1) - radius**2
+
+
+def _psi1(barrier, x: np.ndarray) -> np.ndarray:
+    return barrier.psi_samples(x)[:, 1]
+
+
+def hermite_between(q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
+    """q on the cubic Hermite interpolant at HERMITE_POINTS inside every step."""
+    out = []
+    for s in HERMITE_POINTS:
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        out.append(h00 * q[:-1] + h10 * dt * qd[:-1] + h01 * q[1:] + h11 * dt * qd[1:])
+    return np.vstack(out)
