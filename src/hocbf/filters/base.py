@@ -150,7 +150,7 @@ class SafetyFilter:
             params: runtime parameters, a mapping barrier name -> 1-D array (or a plain
                 array when exactly one barrier is parameterised); None when none are.
         """
-        p = self.param_vector(params)
+        p = None if params is None and not self.step.params else self.param_vector(params)
         return self._driver.solve(float(t), x, u_nom, p, self.on_infeasible)
 
     def build_qp(self, t: float, x: Any, u_nom: Any, params: Any = None) -> QP:
