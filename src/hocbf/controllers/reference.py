@@ -28,17 +28,24 @@ class QuinticReference:
         if not self.duration > 0:
             raise ValueError(f"duration must be > 0 [s], got {self.duration!r}")
 
+    def _s(self, t: float) -> float:
+        r = min(max(t / self.duration, 0.0), 1.0)
+        return r**3 * (10 - 15 * r + 6 * r**2)
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(q_d, qd_d) at time t [s], each (n,)."""
         r = min(max(t / self.duration, 0.0), 1.0)
-        s = r**3 * (10 - 15 * r + 6 * r**2)
+        s = self._s(t)
         ds = 30 * r**2 * (1 - r) ** 2 / self.duration
         q0, q1 = np.asarray(self.q_start), np.asarray(self.q_goal)
         return q0 + (q1 - q0) * s, (q1 - q0) * ds
 
     def path(self, t: np.ndarray) -> np.ndarray:
-        """q_d at every time in t, shape (len(t), n)."""
-        return np.array([self(float(ti))[0] for ti in t])
+        """q_d at every time in t, shape (len(t), n): the numbers ``__call__`` gives (s in
+        Python floats as there; NumPy's power differs from it in the last bit)."""
+        s = np.array([self._s(float(ti)) for ti in t], dtype=float).reshape(-1, 1)
+        q0, q1 = np.asarray(self.q_start), np.asarray(self.q_goal)
+        return q0 + (q1 - q0) * s
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q_d, qd_d) at every time in t (N,), each (N, n): ``__call__`` vectorised."""

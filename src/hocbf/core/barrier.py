@@ -136,6 +136,7 @@ class HOCBF:
             function_name(name, "constraint"), inputs, [self.a_expr, self.c_expr]
         )
         self._ones = np.ones(m)
+        self._psi_maps: dict[int, ca.Function] = {}  # psi_samples: N -> mapped psi
 
     # -- symbolic ----------------------------------------------------------------------
     def lie_f(self, expr: ca.SX) -> ca.SX:
@@ -216,7 +217,11 @@ class HOCBF:
         P = np.zeros((N, self.n_params))
         if params is not None:
             P[:] = np.asarray(params, dtype=float)
-        fn = self.psi_function.map(N)
+        fn = self._psi_maps.get(N)
+        if fn is None:  # a map costs more to build than to evaluate: keep the last few
+            if len(self._psi_maps) >= 4:
+                self._psi_maps.pop(next(iter(self._psi_maps)))
+            fn = self._psi_maps[N] = self.psi_function.map(N)
         out = fn(T[None, :], X.T, P.T, np.ones((self.relative_degree, N)))
         return np.asarray(out, dtype=float).reshape(self.relative_degree, N).T
 

@@ -48,7 +48,10 @@ class EnergyBarrier:
 
     Args:
         barrier: HOCBF of b(q) (units m^2 for the arm's obstacles).
-        alpha_e: the weight alpha_e > 0 of eq. (49) (J / m^2 for the arm).
+        alpha_e: the weight alpha_e > 0 of eq. (49) (J / m^2 for the arm), or a function
+            of the barrier's runtime parameters ``p -> alpha_e`` (p: SX (n_params,), e.g.
+            ``lambda p: p[3]``) so that one filter serves every weight; the value passed at
+            run time must then be > 0 (b_D means eq. 49 only then; it is not checked).
         alpha: class-K function of b_D's own condition (eq. 53); Linear(1.0) by default,
             since the paper does not state it.
         form: which feasibility form to build.
@@ -88,22 +91,20 @@ class EnergyBarrier:
                 f"EnergyBarrier needs a barrier on an EulerLagrangeSystem, got "
                 f"{type(system).__name__} '{system.name}'"
             )
-        alpha_e = float(alpha_e)
-        if not alpha_e > 0:
-            raise ValueError(f"alpha_e must be > 0, got {alpha_e!r}")
+        tv, n_p = barrier.time_varying, barrier.n_params
+        weight = _weight(alpha_e, n_p, barrier.name)
         samples = np.random.default_rng(1).standard_normal((n_samples, system.n_states))
         _check_structure(system, samples)
         self.barrier = barrier
-        self.alpha_e = alpha_e
+        self.alpha_e = alpha_e if callable(alpha_e) else float(alpha_e)
         self.alpha = alpha if alpha is not None else Linear(1.0)
         qd, M = system.qd, system.M_expr
         kinetic = 0.5 * ca.mtimes([qd.T, M, qd])
-        tv, n_p = barrier.time_varying, barrier.n_params
 
         def h(*args: ca.SX) -> ca.SX:  # b_D in the energy barrier's own t, x, p symbols
             t = args[0] if tv else 0.0
             p = args[-1] if n_p else ca.SX(0, 1)
-            return -kinetic + alpha_e * barrier.value_function(t, system.x, p)
+            return -kinetic + weight(p) * barrier.value_function(t, system.x, p)
 
         self.energy = HOCBF(
             system,
@@ -119,7 +120,11 @@ class EnergyBarrier:
         if b_F_from == "row":
             source = barrier
         else:
-            source = _closed_form(self.energy, barrier, alpha_e) if closed_form else self.energy
+            source = (
+                _closed_form(self.energy, barrier, weight(self.energy.p))
+                if closed_form
+                else self.energy
+            )
         self.feasibility = FeasibilityConstraint(source, form, smooth_eps)  # type: ignore[arg-type]
         self.name = barrier.name
         if bounds is not None and system.has_gravity:
@@ -154,15 +159,32 @@ class EnergyBarrier:
     def system(self) -> EulerLagrangeSystem:
         return self.barrier.system  # type: ignore[return-value]
 
-    def value(self, x) -> float:
-        """b_D at the state x = [q, qd]."""
-        return self.energy.value(x)
+    def value(self, x, t: float = 0.0, params=None) -> float:
+        """b_D at the state x = [q, qd], time t [s] and the barrier's parameters."""
+        return self.energy.value(x, t, params)
 
     def __repr__(self) -> str:
         return (
             f"EnergyBarrier({self.barrier.name!r}, alpha_e={self.alpha_e}, alpha={self.alpha}, "
             f"form={self.feasibility.form.value}{_options(self)})"
         )
+
+
+def _weight(alpha_e, n_params: int, name: str):
+    """alpha_e as a function of the parameter vector p (a constant or the given function)."""
+    if callable(alpha_e):
+        if not n_params:
+            raise ValueError(
+                f"EnergyBarrier '{name}': alpha_e given as a function of the parameters, but "
+                "the barrier has none (n_params=0); pass a number"
+            )
+        return alpha_e
+    if isinstance(alpha_e, bool) or not isinstance(alpha_e, (int, float, np.number)):
+        raise TypeError(f"alpha_e must be a number > 0 or a function p -> alpha_e, got {alpha_e!r}")
+    value = float(alpha_e)
+    if not value > 0:
+        raise ValueError(f"alpha_e must be > 0, got {alpha_e!r}")
+    return lambda p: value
 
 
 def _options(bar: EnergyBarrier) -> str:
@@ -182,7 +204,7 @@ class _ClosedFormRow:
         return getattr(self._energy, name)
 
 
-def _closed_form(energy: HOCBF, barrier: HOCBF, alpha_e: float) -> _ClosedFormRow:
+def _closed_form(energy: HOCBF, barrier: HOCBF, alpha_e: float | ca.SX) -> _ClosedFormRow:
     """a = L_g b_D^T = -B^T q', c = -(alpha_e L_f b + q'^T (G + D) + delta alpha(b_D))."""
     system: EulerLagrangeSystem = energy.system  # type: ignore[assignment]
     qd = system.qd

@@ -11,6 +11,7 @@ any other public attribute after construction raises :class:`ReadOnlySettingErro
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from functools import cached_property
 from typing import Any
@@ -199,6 +200,32 @@ class SafetyFilter:
                 raise NonFiniteInputError(f"params[{b.name!r}] must be finite, got {value}")
             out[b.start : b.start + b.size] = value
         return out
+
+    def with_bounds(self, bounds: InputBounds) -> SafetyFilter:
+        """This filter on another input box (same size): a new filter sharing this one's step.
+
+        The box is an input of the step Function, so the step (and its compiled code, and
+        a compiled rollout loop built on it, which :func:`hocbf.rollout` finds by the step)
+        is reused as is; only the box the drivers feed in changes. Live settings start at
+        this filter's current values and are the new filter's own from then on. Filters
+        whose settings belong to sub-filters (:class:`hocbf.Type2Filter`) cannot do this:
+        build them anew.
+        """
+        check_bounds(self.system, bounds)
+        own = (None, self, self.__dict__.get("_origin", self))
+        if any(all(s.owner is not o for o in own) for s in self.step.settings):
+            raise TypeError(
+                f"{type(self).__name__}.with_bounds: its settings belong to its sub-filters; "
+                "build the filter anew with the other bounds"
+            )
+        new = copy.copy(self)
+        state = new.__dict__
+        state.pop("_driver", None)  # the numeric driver holds the old box
+        state["bounds"] = bounds
+        state["_settings"] = self._settings.copy()
+        state["_sinks"] = []
+        state["_origin"] = own[2]  # whose step (and settings' owner) this is
+        return new
 
     # -- live and read-only settings ------------------------------------------------------
     def _set_live(self, prefix: str, value: float) -> None:

@@ -135,6 +135,10 @@ class ArmScenario:
             for i, p in enumerate(self.barriers)
         )
 
+    def energy_weight(self, index: int):
+        """alpha_e of obstacle ``index``'s energy barrier (EnergyBarrier's ``alpha_e``)."""
+        return self.barriers[index].alpha_e
+
     def safety_filter(self, method: str):
         """The filter of ``method`` (None for "unfiltered")."""
         if method not in METHODS:
@@ -155,7 +159,7 @@ class ArmScenario:
         filters = [
             FeasibilityGuaranteedFilter(
                 system,
-                EnergyBarrier(bar, p.alpha_e, Linear(1.0), form, **energy_options),
+                EnergyBarrier(bar, self.energy_weight(i), Linear(1.0), form, **energy_options),
                 bounds,
                 k_F0=p.k_F0,
                 alpha_F=Linear(1.0),
@@ -163,7 +167,7 @@ class ArmScenario:
                 compile=self.compile,
                 **filter_options,
             )
-            for bar, p in zip(self.position_barriers, self.barriers, strict=True)
+            for i, (bar, p) in enumerate(zip(self.position_barriers, self.barriers, strict=True))
         ]
         if len(filters) == 1:  # QP (55)
             return filters[0]

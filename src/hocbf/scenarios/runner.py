@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -45,7 +47,11 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
     b_between = np.vstack(
         [b, np.column_stack([_disc(ee_between, o.center, o.radius) for o in scenario.obstacles])]
     )
-    psi1 = np.column_stack([_psi1(bar, traj.x) for bar in scenario.position_barriers])
+    # a scenario whose barriers take runtime parameters says them in ``params``
+    params = getattr(scenario, "params", None) or {}
+    psi1 = np.column_stack(
+        [_psi1(bar, traj.x, params.get(bar.name)) for bar in scenario.position_barriers]
+    )
     bounds = scenario.bounds()
     lower, upper = (np.array(v) for v in zip(*(bounds.at(t) for t in traj.t[:-1]), strict=True))
     infeasible = infeasible_steps(traj)
@@ -66,17 +72,23 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
 
 
 def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
+    return np.asarray(_end_effector_map(scenario.arm, q.shape[0])(q.T)).T
+
+
+@functools.lru_cache(maxsize=16)
+def _end_effector_map(model: Any, n: int) -> ca.Function:
+    """(x_e, y_e) at n joint vectors (3, n) -> (2, n); kept, since a study measures
+    thousands of runs of one arm (and building the map costs more than evaluating it)."""
     sym = ca.SX.sym("q", 3)
-    fn = ca.Function("ee", [sym], [scenario.arm.end_effector(sym)]).map(q.shape[0])
-    return np.asarray(fn(q.T)).T
+    return ca.Function("ee", [sym], [model.end_effector(sym)]).map(n)
 
 
 def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndarray:
     return np.sum((ee - np.asarray(center)) ** 2, axis=1) - radius**2
 
 
-def _psi1(barrier, x: np.ndarray) -> np.ndarray:
-    return barrier.psi_samples(x)[:, 1]
+def _psi1(barrier, x: np.ndarray, params=None) -> np.ndarray:
+    return barrier.psi_samples(x, params=params)[:, 1]
 
 
 def hermite_between(q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:

@@ -278,22 +278,27 @@ def _compiled(
     """
     if mode is CompileMode.AUTO:
         mode = CompileMode.VM if jit_options() is None else CompileMode.JIT
+    # a filter enters the loop through its step alone (the box is a schedule input), so
+    # filters sharing one step (SafetyFilter.with_bounds) share the loop
+    part = safety_filter.step if isinstance(safety_filter, SafetyFilter) else safety_filter
     objects = (system, controller, safety_filter)
-    key = (*map(id, objects), *map(_fingerprint, objects), float(dt), mode)
+    key = (id(system), id(controller), id(part), *map(_fingerprint, objects), float(dt), mode)
     cache_key = getattr(controller, "cache_key", None)
     if callable(cache_key):  # identical controllers share a loop, whatever their id
-        key = (id(system), id(safety_filter), ("key", cache_key()), float(dt), mode)
+        key = (id(system), id(part), ("key", cache_key()), float(dt), mode)
     hit = _CACHE.get(key)
     if hit is not None:
-        # the graph is shared; the schedule (reference, bounds) is this controller's
+        # the graph is shared; the schedule (reference, bounds) is this controller's and
+        # the box this filter's
         compiled = hit[1]
-        if compiled.controller is not controller:
-            compiled = dataclasses.replace(compiled, controller=controller)
+        bounds = None if safety_filter is None else safety_filter.bounds
+        if compiled.controller is not controller or compiled.bounds is not bounds:
+            compiled = dataclasses.replace(compiled, controller=controller, bounds=bounds)
         return compiled
     compiled = compile_step(system, controller, safety_filter, dt, mode)
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
-    _CACHE[key] = ((system, controller, safety_filter), compiled)
+    _CACHE[key] = ((system, controller, part), compiled)
     return compiled
 
 

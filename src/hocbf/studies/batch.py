@@ -20,10 +20,10 @@ from hocbf.sim.rollout import rollout_batch
 from hocbf.studies.engine import (
     BATCH_THREADS,
     RAN_BATCH,
-    ROLLOUT_COMPILE,
     Engine,
     build,
     loop_arguments,
+    rollout_compile,
 )
 from hocbf.studies.family import Family
 from hocbf.studies.registry import get_family, load_plugins
@@ -175,7 +175,7 @@ def _run_together(family: Family, task: BatchTask, built: Sequence[tuple]) -> di
         args.pop("safety_filter"),
         [scenario.x0 for _, _, scenario in built],
         **args,
-        compile=ROLLOUT_COMPILE,
+        compile=rollout_compile(loop.scenario),
         threads=BATCH_THREADS,
     )
     rows = {}

@@ -38,8 +38,9 @@ class Engine(enum.Enum):
 # What a row's metrics["engine"] says ran it.
 RAN_SIMULATE, RAN_ROLLOUT, RAN_BATCH = "simulate", "rollout", "rollout_batch"
 
-# The compiled step runs in CasADi's VM: see docs/studies.md ("Batched rollouts") for the
-# JIT and VM times measured on a batch of 32 point-mass rollouts.
+# The compiled step runs in CasADi's VM unless the setup says otherwise (rollout_compile):
+# see docs/studies.md ("Batched rollouts") for the JIT and VM times measured on a batch of
+# 32 point-mass rollouts.
 ROLLOUT_COMPILE = CompileMode.VM
 # rollout_batch threads per worker process: the process pool already fills the cores.
 BATCH_THREADS = 1
@@ -51,14 +52,26 @@ def build(family: Family, inputs: Inputs) -> Any:
 
 
 def loop_arguments(family: Family, scenario: Any, method: str) -> dict[str, Any]:
-    """The arguments ``simulate``, ``rollout`` and ``rollout_batch`` share, but x0."""
+    """The arguments ``simulate``, ``rollout`` and ``rollout_batch`` share, but x0; a
+    setup with filters on runtime parameters names them in its ``params`` (unfiltered
+    methods get none)."""
+    safety_filter = scenario.safety_filter(method)
+    params = getattr(scenario, "params", None)
     return {
         "system": scenario.system,
         "controller": scenario.controller(),
-        "safety_filter": scenario.safety_filter(method),
+        "safety_filter": safety_filter,
         "dt": scenario.dt,
         "duration": scenario.duration,
+        "params": None if safety_filter is None else params,
     }
+
+
+def rollout_compile(scenario: Any) -> CompileMode:
+    """How the compiled loop of ``scenario`` runs: its ``rollout_compile`` when it has one
+    (a setup whose filters serve every rollout compiles C once per method and process),
+    else :data:`ROLLOUT_COMPILE`."""
+    return CompileMode.parse(getattr(scenario, "rollout_compile", ROLLOUT_COMPILE))
 
 
 def run_one(family: Family, scenario: Any, method: str, engine: Engine) -> tuple[StudyResult, str]:
@@ -70,7 +83,7 @@ def run_one(family: Family, scenario: Any, method: str, engine: Engine) -> tuple
     if engine is not Engine.SIMULATE:
         args = loop_arguments(family, scenario, method)
         try:
-            traj = rollout(**args, x0=scenario.x0, compile=ROLLOUT_COMPILE)
+            traj = rollout(**args, x0=scenario.x0, compile=rollout_compile(scenario))
         except NotCompilableError:
             if engine is Engine.ROLLOUT:
                 raise

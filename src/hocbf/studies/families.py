@@ -22,12 +22,14 @@ from hocbf.scenarios.registry import OBSTACLE_1, OBSTACLE_2, get_scenario
 from hocbf.scenarios.run_result import Obstacle, RunResult
 from hocbf.scenarios.runner import measure as measure_arm
 from hocbf.sim.trajectory import Trajectory
+from hocbf.studies.arm_shared import SharedArmScenario
 from hocbf.studies.family import Family, Inputs
 from hocbf.studies.parameters import NON_NEGATIVE, POSITIVE, Domain, Parameter
 from hocbf.studies.result import StudyResult
 
-# Every rollout builds filters for new parameters: a C compile each (0.1-0.6 s, and a
-# cache entry) costs more than running a short horizon in CasADi's VM.
+# The numeric step of filters built per rollout (and of the shared ones, for the few
+# steps a compiled loop hands to Python): a C compile each (0.1-0.6 s, and a cache
+# entry) would cost more than running those steps in CasADi's VM.
 STUDY_COMPILE = "vm"
 
 STEP = Domain(0.0, 0.1, low_open=True)
@@ -90,10 +92,14 @@ class ArmStudyScenario(arm.ArmScenario):
         return self.arm.system
 
 
-def build_arm(inputs: Inputs) -> ArmStudyScenario:
-    """The arm scenario of ``inputs``; all defaults give the paper's case 2."""
+def build_arm(inputs: Inputs) -> ArmStudyScenario | SharedArmScenario:
+    """The arm scenario of ``inputs``; all defaults give the paper's case 2.
+
+    With one obstacle its filters are the process's shared ones, on runtime parameters
+    (:mod:`hocbf.studies.arm_shared`); with two, each rollout builds its own."""
     n = int(inputs["n_obstacles"])
-    return ArmStudyScenario(
+    kind = SharedArmScenario if n == 1 else ArmStudyScenario
+    return kind(
         name="arm_study",
         description="arm among 1-2 sampled obstacles",
         barriers=tuple(_barrier(inputs, i) for i in range(1, n + 1)),
@@ -279,13 +285,21 @@ def start_margins(scenario: Any, proposed: Any = None) -> dict[str, float]:
     if len(filters) != len(parts):
         raise TypeError(f"the proposed method must be built of QP (20) filters, got {flt!r}")
     x0 = scenario.x0
+    params = getattr(scenario, "params", None) or {}  # barrier name -> its parameters
     # each filter's HOCBF row is the position barrier of its obstacle (for the energy
     # methods too): psi from those, so only public filter attributes are read here
     out = {
-        "psi_x0": min(float(np.min(bar.psi(x0))) for bar in scenario.position_barriers),
-        "b_F_x0": min(f.b_F(0.0, x0) for f in filters),
+        "psi_x0": min(
+            float(np.min(bar.psi(x0, params=params.get(bar.name))))
+            for bar in scenario.position_barriers
+        ),
+        "b_F_x0": min(f.b_F(0.0, x0, params=params.get(f.row.name)) for f in filters),
     }
-    energy = [f.barrier.value(x0) for f in filters if isinstance(f.barrier, EnergyBarrier)]
+    energy = [
+        f.barrier.value(x0, params=params.get(f.row.name))
+        for f in filters
+        if isinstance(f.barrier, EnergyBarrier)
+    ]
     if energy:
         out["b_D_x0"] = min(energy)
     return out

@@ -57,6 +57,12 @@ class Setup:
         x0: initial state (n,). dt: control and integration step [s].
         duration: horizon [s]; a rollout has round(duration / dt) steps.
         data: anything the family's own ``measure`` needs (not read by hocbf).
+        params: the filters' runtime parameters (as ``simulate``'s ``params=``), or None.
+            With them one filter object can serve every rollout of a study.
+        rollout_compile: how the compiled loop runs (engines "rollout"/"auto"): "vm"
+            (default; a loop built per rollout pays no C compile) or "auto"/"jit" (C,
+            worth it when the filters and controller gains are the same for many rollouts:
+            the loop is cached by filter step and controller ``cache_key``).
     """
 
     system: ControlAffineSystem
@@ -67,6 +73,8 @@ class Setup:
     dt: float
     duration: float
     data: Any = None
+    params: Any = None
+    rollout_compile: str = "vm"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x0", np.asarray(self.x0, dtype=float).reshape(-1))
