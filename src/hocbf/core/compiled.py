@@ -151,9 +151,20 @@ def cache_dir() -> Path:
     return Path(base) / "hocbf"
 
 
+# Function -> its checked native twin, per process: filters that share one step Function
+# (SafetyFilter.with_bounds, one per study rollout) then skip the code generation, the
+# source hash, the library load and the VM cross-check (about 9 ms for the arm's QP 55).
+_NATIVE: dict[tuple[int, str], tuple[ca.Function, ca.Function]] = {}
+_NATIVE_SIZE = 32
+
+
 def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
     """The compiled, checked Function, or None (AUTO) / CompileError (JIT) when impossible."""
     compiler = find_compiler()
+    key = (id(function), str(compiler))
+    hit = _NATIVE.get(key)
+    if hit is not None and hit[0] is function:
+        return hit[1]
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
@@ -168,6 +179,9 @@ def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
             stacklevel=3,
         )
         return None
+    if len(_NATIVE) >= _NATIVE_SIZE:
+        _NATIVE.pop(next(iter(_NATIVE)))
+    _NATIVE[key] = (function, native)  # holding the Function keeps its id unique
     return native
 
 

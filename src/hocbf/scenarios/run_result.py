@@ -55,15 +55,13 @@ class RunResult:
 def infeasible_steps(traj: Trajectory) -> np.ndarray:
     """(N,) bool: steps whose QP was certified infeasible (a Type-2 overlap counts when its
     joint QP was)."""
-    status = traj.status
-    mask = np.array([s is QPStatus.INFEASIBLE for s in status], dtype=bool)
+    # elementwise == on the object arrays: an enum member equals only itself
+    status = np.asarray(traj.status, dtype=object)
+    mask = np.asarray(status == QPStatus.INFEASIBLE, dtype=bool)
     joint = traj.info.get("qp_status")
     if joint is not None:
-        mask |= np.array(
-            [
-                s is QPStatus.OVERLAP and j is QPStatus.INFEASIBLE
-                for s, j in zip(status, joint, strict=True)
-            ],
-            dtype=bool,
+        joint = np.asarray(joint, dtype=object)
+        mask |= np.asarray(status == QPStatus.OVERLAP, dtype=bool) & np.asarray(
+            joint == QPStatus.INFEASIBLE, dtype=bool
         )
     return mask

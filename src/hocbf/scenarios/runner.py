@@ -40,7 +40,7 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
     """The metrics of ``traj``, a run of ``scenario`` under ``method`` (from any engine)."""
     q, qd = traj.x[:, :3], traj.x[:, 3:]
     ee = _end_effector(scenario, q)
-    q_ref = scenario.reference().path(traj.t)
+    q_ref, ee_ref = _reference_path(scenario.arm, scenario.reference(), traj.t.tobytes())
     b = np.column_stack([_disc(ee, o.center, o.radius) for o in scenario.obstacles])
     between = hermite_between(q, qd, scenario.dt)
     ee_between = _end_effector(scenario, between)
@@ -64,7 +64,7 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
         b=b,
         psi1=psi1,
         ee=ee,
-        ee_ref=_end_effector(scenario, q_ref),
+        ee_ref=ee_ref,
         lower=lower,
         upper=upper,
         metrics=metrics,
@@ -72,7 +72,22 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
 
 
 def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
-    return np.asarray(_end_effector_map(scenario.arm, q.shape[0])(q.T)).T
+    return _positions(scenario.arm, q)
+
+
+def _positions(model: Any, q: np.ndarray) -> np.ndarray:
+    return np.asarray(_end_effector_map(model, q.shape[0])(q.T)).T
+
+
+@functools.lru_cache(maxsize=8)
+def _reference_path(model: Any, reference: Any, t: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """(q_ref, its end-effector path) at the times t (float64 bytes), read-only: every
+    method and rollout of a study with one reference shares them."""
+    q_ref = reference.path(np.frombuffer(t, dtype=float))
+    ee_ref = _positions(model, q_ref)
+    for arr in (q_ref, ee_ref):
+        arr.setflags(write=False)
+    return q_ref, ee_ref
 
 
 @functools.lru_cache(maxsize=16)

@@ -21,10 +21,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from hocbf.core.compiled import CompileMode
+from hocbf.core.compiled import CompiledFunction, CompileMode
 from hocbf.core.symbolic import as_vector
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
@@ -358,7 +357,6 @@ class _Run:
             "non_finite": 0,
             "after_python": 0,
         }
-        self._rk4: ca.Function | None = None
         self.vm_reruns = 0
         self.pending: str | None = None  # reason of a step left for the Python path
 
@@ -525,9 +523,7 @@ class _Run:
         dt = self.dt
         if self.stateful:
             self.z = np.asarray(ctrl.update(t, x, z, dt), dtype=float).reshape(-1)
-        if self._rk4 is None:
-            self._rk4 = rk4_step_function(self.system)
-        x_next = np.array(self._rk4(x, u, dt)).reshape(-1)
+        x_next = _rk4_step(self.system, x, u, dt)
         if not np.isfinite(x_next).all():
             raise SimulationError(
                 f"state became non-finite at step {k} (t={t + dt:.6g} s): x={x_next}, u={u}"
@@ -549,6 +545,23 @@ class _Run:
         info = self.info.finish()
         info["solve_s"] = self.solve_s
         return Trajectory(self.t, self.xs, self.us, self.u_noms, self.status, info, meta)
+
+
+_RK4: dict[int, tuple[ControlAffineSystem, CompiledFunction]] = {}
+
+
+def _rk4_step(system: ControlAffineSystem, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """x after one RK4 step: simulate's RK4 Function in the VM (the same numbers), on
+    buffers kept per system (a plain call converts every argument: 50 us on the arm)."""
+    hit = _RK4.get(id(system))
+    if hit is None or hit[0] is not system:
+        if len(_RK4) >= _CACHE_SIZE:
+            _RK4.pop(next(iter(_RK4)))
+        hit = _RK4[id(system)] = (system, CompiledFunction(rk4_step_function(system), "vm"))
+    fn = hit[1]
+    fn.inputs[0][:], fn.inputs[1][:], fn.inputs[2][0] = x, u, dt
+    fn.evaluate()
+    return fn.outputs[0].copy()
 
 
 def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarray:

@@ -60,12 +60,14 @@ class Trajectory:
         status (``info["qp_status"]``): ``count(INFEASIBLE)`` includes infeasible QPs
         at overlaps.
         """
-        n = sum(s is status for s in self.status)
+        # elementwise == on the object arrays: an enum member equals only itself
+        hits = np.asarray(self.status == status, dtype=bool)
+        n = int(hits.sum())
         qp = self.info.get("qp_status")
         if status is not QPStatus.OVERLAP and qp is not None:
-            n += sum(q is status for s, q in zip(self.status, qp, strict=True)
-                     if s is QPStatus.OVERLAP)  # fmt: skip
-        return int(n)
+            overlap = np.asarray(self.status == QPStatus.OVERLAP, dtype=bool)
+            n += int((overlap & np.asarray(np.asarray(qp, dtype=object) == status)).sum())
+        return n
 
     def barrier_values(self, barrier: Any, params: Any = None) -> np.ndarray:
         """b(t_k, x_k, p_k) at every sample, (N + 1,), in one mapped CasADi call.

@@ -93,9 +93,7 @@ class SharedArmScenario(arm.ArmScenario):
 
     def __post_init__(self) -> None:
         if len(self.barriers) != 1:
-            raise ValueError(
-                f"SharedArmScenario serves one obstacle, got {len(self.barriers)}"
-            )
+            raise ValueError(f"SharedArmScenario serves one obstacle, got {len(self.barriers)}")
 
     @cached_property
     def _shared(self) -> _Shared:

@@ -31,6 +31,10 @@ from hocbf.studies.result import StudyResult
 # steps a compiled loop hands to Python): a C compile each (0.1-0.6 s, and a cache
 # entry) would cost more than running those steps in CasADi's VM.
 STUDY_COMPILE = "vm"
+# Shared filters are built once per method and process: their numeric step (the steps a
+# compiled loop hands to Python, e.g. certified-infeasible QPs) pays for C, which the
+# compiled-code cache builds once per machine.
+SHARED_COMPILE = "auto"
 
 STEP = Domain(0.0, 0.1, low_open=True)
 
@@ -108,7 +112,7 @@ def build_arm(inputs: Inputs) -> ArmStudyScenario | SharedArmScenario:
         duration=float(inputs["duration"]),
         dt=float(inputs["dt"]),
         qd0=(float(inputs["qd0_1"]), float(inputs["qd0_2"]), float(inputs["qd0_3"])),
-        compile=STUDY_COMPILE,
+        compile=SHARED_COMPILE if n == 1 else STUDY_COMPILE,
     )
 
 

@@ -142,7 +142,7 @@ def measure(result: StudyResult | RunResult) -> dict[str, Any]:
         "infeasible_qps": int(metrics["infeasible_qps"]),
         "max_abs_u": float(metrics["max_abs_u"]),
         "intervention_mean": float(intervention.mean()),
-        "qp_steps": int(sum(s is not QPStatus.NOT_ACTIVE for s in traj.status)),
+        "qp_steps": int(np.count_nonzero(traj.status != QPStatus.NOT_ACTIVE)),
         "n_steps": int(traj.n_steps),
         "metrics": metrics,
         "step_us": float(sim_wall) / traj.n_steps * 1e6,
