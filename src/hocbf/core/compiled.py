@@ -151,20 +151,9 @@ def cache_dir() -> Path:
     return Path(base) / "hocbf"
 
 
-# Function -> its checked native twin, per process: filters that share one step Function
-# (SafetyFilter.with_bounds, one per study rollout) then skip the code generation, the
-# source hash, the library load and the VM cross-check (about 9 ms for the arm's QP 55).
-_NATIVE: dict[tuple[int, str], tuple[ca.Function, ca.Function]] = {}
-_NATIVE_SIZE = 32
-
-
 def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
     """The compiled, checked Function, or None (AUTO) / CompileError (JIT) when impossible."""
     compiler = find_compiler()
-    key = (id(function), str(compiler))
-    hit = _NATIVE.get(key)
-    if hit is not None and hit[0] is function:
-        return hit[1]
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
@@ -179,9 +168,6 @@ def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
             stacklevel=3,
         )
         return None
-    if len(_NATIVE) >= _NATIVE_SIZE:
-        _NATIVE.pop(next(iter(_NATIVE)))
-    _NATIVE[key] = (function, native)  # holding the Function keeps its id unique
     return native
 
 
@@ -240,12 +226,26 @@ def _trusted_folder() -> Path:
 
 def library_path(function: ca.Function, compiler: str) -> tuple[Path, str]:
     """(path under :func:`cache_dir`, C source) of ``function``'s compiled library."""
-    renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
-    generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
-    generator.add(renamed)
-    source = generator.dump()
-    digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
-    return cache_dir() / f"{_SYMBOL}_{digest[:32]}.so", source
+    key = (id(function), compiler)
+    hit = _SOURCES.get(key)
+    if hit is None or hit[0] is not function:
+        renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
+        generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
+        generator.add(renamed)
+        source = generator.dump()
+        digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
+        if len(_SOURCES) >= _SOURCES_SIZE:
+            _SOURCES.pop(next(iter(_SOURCES)))
+        hit = _SOURCES[key] = (function, f"{_SYMBOL}_{digest[:32]}.so", source)
+    return cache_dir() / hit[1], hit[2]
+
+
+# (Function, compiler) -> (the Function, library file name, C source), per process: the
+# code generation and hash cost about 5 ms for the arm's QP (55), paid again by every
+# filter that shares one step Function (SafetyFilter.with_bounds, one per study rollout).
+# Only these are kept; every load still checks the file and compares with the VM.
+_SOURCES: dict[tuple[int, str], tuple[ca.Function, str, str]] = {}
+_SOURCES_SIZE = 32
 
 
 def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:
