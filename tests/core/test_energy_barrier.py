@@ -176,3 +176,36 @@ def test_closed_form_feasibility_terms_equal_automatic_differentiation(form):
         x = np.random.default_rng(200 + seed).uniform(-2, 2, 6)
         for p, q in zip(terms(ad)(x, 0.7, lo, hi), terms(cf)(x, 0.7, lo, hi), strict=True):
             np.testing.assert_allclose(np.asarray(q), np.asarray(p), rtol=1e-9, atol=1e-9)
+
+
+def _position_with_params(x, p):
+    return ca.sin(x[0] - p[0]) + x[1] * x[2] - 0.3
+
+
+def test_alpha_e_from_the_parameters_equals_the_constant_weight():
+    position = HOCBF(SYSTEM, _position_with_params, [Linear(2.0), Linear(1.0)], n_params=2)
+    shared = EnergyBarrier(position, alpha_e=lambda p: p[1])
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        offset, weight = rng.uniform(-1, 1), rng.uniform(0.5, 5.0)
+        constant_position = HOCBF(
+            SYSTEM, lambda x, o=offset: ca.sin(x[0] - o) + x[1] * x[2] - 0.3,
+            [Linear(2.0), Linear(1.0)],
+        )  # fmt: skip
+        constant = EnergyBarrier(constant_position, alpha_e=weight)
+        x = rng.standard_normal(6)
+        p = np.array([offset, weight])
+        assert shared.value(x, params=p) == pytest.approx(constant.value(x), rel=1e-14, abs=1e-14)
+        a, c = shared.energy.constraint(x, params=p)
+        a0, c0 = constant.energy.constraint(x)
+        np.testing.assert_allclose(a, a0, rtol=1e-13, atol=1e-13)
+        assert c == pytest.approx(c0, rel=1e-13, abs=1e-13)
+
+
+def test_alpha_e_function_needs_a_parameterised_barrier_and_a_number_otherwise_positive():
+    with pytest.raises(ValueError, match="has none"):
+        EnergyBarrier(POSITION, alpha_e=lambda p: p[0])
+    with pytest.raises(ValueError, match="> 0"):
+        EnergyBarrier(POSITION, alpha_e=0.0)
+    with pytest.raises(TypeError, match="number > 0 or a function"):
+        EnergyBarrier(POSITION, alpha_e="2")

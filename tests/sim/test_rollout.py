@@ -309,3 +309,19 @@ def test_baselines_and_remark2_runs_are_compiled_and_match_simulate(method):
     for key in ("slack", "omega", "remark2", "k_F"):
         if key in slow.info:
             np.testing.assert_allclose(fast.info[key], slow.info[key], rtol=1e-7, atol=1e-9)
+
+
+def test_filters_sharing_a_step_share_the_compiled_loop_and_keep_their_own_box():
+    sys = double_integrator(2)
+    alphas = [hocbf.Linear(2.0), hocbf.Linear(2.0)]
+    bar = hocbf.HOCBF(sys, disc_obstacle((1.0, 0.05), 0.3), alphas)
+    wide = hocbf.HOCBFFilter(sys, bar, hocbf.InputBounds([-1.0, -1.0], [1.0, 1.0]))
+    tight = wide.with_bounds(hocbf.InputBounds([-0.3, -0.3], [0.3, 0.3]))
+    ctrl = GoToGoal(np.array([2.0, 0.0]))
+    kwargs = dict(x0=[0, 0, 0, 0], dt=0.01, duration=3.0)
+    first = rollout(sys, ctrl, wide, compile="vm", **kwargs)
+    second = rollout(sys, ctrl, tight, compile="vm", **kwargs)
+    # one compiled loop (the same build), fed each filter's own box
+    assert second.metadata["rollout"]["build_s"] == first.metadata["rollout"]["build_s"]
+    assert np.abs(second.u).max() <= 0.3 + 1e-9 < np.abs(first.u).max()
+    assert_same_run(second, simulate(sys, ctrl, tight, **kwargs))
