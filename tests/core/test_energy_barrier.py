@@ -89,7 +89,12 @@ def damping(q, qd):
 
 
 GRAVITY_SYSTEM = EulerLagrangeSystem(
-    random_mass, None, 3, "random_el_g", potential=potential, input_matrix=B_CONST,
+    random_mass,
+    None,
+    3,
+    "random_el_g",
+    potential=potential,
+    input_matrix=B_CONST,
     damping=damping,
 )
 G_POSITION = HOCBF(
@@ -167,7 +172,8 @@ def test_closed_form_feasibility_terms_equal_automatic_differentiation(form):
     def terms(barrier):
         f = barrier.feasibility
         return ca.Function(
-            "t", [s.x, f.source.delta, f.lower, f.upper],
+            "t",
+            [s.x, f.source.delta, f.lower, f.upper],
             [f.b_F_expr, f.Lf_b_F_expr, f.Lg_b_F_expr],
         )
 

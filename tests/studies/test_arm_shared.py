@@ -28,7 +28,8 @@ def inputs(case):
 
 def scenarios(case):
     shared = build_arm(inputs(case))
-    baked = ArmStudyScenario(**{f.name: getattr(shared, f.name) for f in dataclasses.fields(shared)})
+    fields = {f.name: getattr(shared, f.name) for f in dataclasses.fields(shared)}
+    baked = ArmStudyScenario(**fields)
     return dataclasses.replace(shared, compile="vm"), dataclasses.replace(baked, compile="vm")
 
 
@@ -58,7 +59,8 @@ def test_shared_filters_give_the_rows_of_filters_with_the_obstacle_baked_in(meth
 
 
 def test_every_rollout_gets_the_one_filter_on_its_own_box_params_and_k_F0():
-    a, b = (build_arm({**inputs(case), "obstacle1_k_F0": k}) for case, k in zip(CASES, (1.0, 3.0)))
+    a = build_arm({**inputs(CASES[0]), "obstacle1_k_F0": 1.0})
+    b = build_arm({**inputs(CASES[1]), "obstacle1_k_F0": 3.0})
     fa, fb = a.safety_filter("proposed"), b.safety_filter("proposed")
     assert fa is not fb and fa.step is fb.step
     assert fa.bounds.at(0.0)[1][0] == 1.2 and fb.bounds.at(0.0)[1][0] == 0.7
