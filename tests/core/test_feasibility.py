@@ -37,11 +37,8 @@ def feasibility_terms(flt):
     feas = flt.feasibility
     src = feas.source
     drift = feas.Lf_b_F_expr + feas.dt_b_F_expr
-    return ca.Function(
-        "terms",
-        [src.t, src.system.x, src.p, src.delta, *feas.bound_symbols],
-        [feas.b_F_expr, drift, feas.Lg_b_F_expr],
-    )
+    return ca.Function("terms", [src.t, src.system.x, src.p, src.delta, *feas.bound_symbols],
+                       [feas.b_F_expr, drift, feas.Lg_b_F_expr])
 
 
 TERMS = feasibility_terms(FILTER)

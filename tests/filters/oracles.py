@@ -93,16 +93,10 @@ def feasibility_qp(flt, t, x, u_nom, params=None):
     syms = [source.t, row.system.x, source.p, source.delta, *feas.bound_symbols]
     a_e, c_e = row.a_expr, row.c_expr
     if source is not row:
-        a_e, c_e = ca.substitute(
-            [a_e, c_e],
-            [row.delta, row.t, row.p],
-            [ca.DM.ones(row.relative_degree), source.t, source.p],
-        )
-    fn = ca.Function(
-        "oracle_terms",
-        syms,
-        [a_e, c_e, feas.b_F_expr, feas.Lf_b_F_expr + feas.dt_b_F_expr, feas.Lg_b_F_expr],
-    )
+        a_e, c_e = ca.substitute([a_e, c_e], [row.delta, row.t, row.p],
+                                 [ca.DM.ones(row.relative_degree), source.t, source.p])
+    fn = ca.Function("oracle_terms", syms, [a_e, c_e, feas.b_F_expr,
+                     feas.Lf_b_F_expr + feas.dt_b_F_expr, feas.Lg_b_F_expr])
 
     def terms(delta):
         out = fn(t, x, p, delta, lo, hi, dlo, dhi)
@@ -112,14 +106,8 @@ def feasibility_qp(flt, t, x, u_nom, params=None):
     delta, fired = np.ones(m), False
     if not terms(delta)[2][0] > flt.b_F_tol:
         fired = True
-        delta = remark2_delta(
-            lambda d: float(terms(d)[2][0]),
-            source,
-            x,
-            flt.b_F_tol,
-            t=t,
-            params=p if row.n_params else None,
-        )
+        delta = remark2_delta(lambda d: float(terms(d)[2][0]), source, x, flt.b_F_tol,
+                              t=t, params=p if row.n_params else None)
     a, c, b_F, drift, Lg = terms(delta)
     b_F, drift, c0 = float(b_F[0]), float(drift[0]), float(c[0])
     aF = float(flt.alpha_F(b_F))

@@ -22,7 +22,6 @@ def adaptive_k_F(*args):
     """The library's symbolic QP (22), evaluated."""
     return _Gain(*_GAIN(*args))
 
-
 # entries are O(1) or exactly zero: round-off-sized entries count as zero (ZERO_TOL)
 entry = st.floats(-3, 3).map(lambda v: 0.0 if abs(v) < 1e-3 else v)
 vec3 = st.lists(entry, min_size=3, max_size=3).map(np.array)
