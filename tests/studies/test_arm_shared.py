@@ -1,6 +1,7 @@
 """The arm family on runtime parameters: one filter per method, the rows of baked-in ones."""
 
 import dataclasses
+import io
 
 import numpy as np
 import pytest
@@ -80,3 +81,47 @@ def test_two_obstacles_keep_a_filter_per_rollout():
     assert type(sc) is ArmStudyScenario and not hasattr(sc, "params")
     with pytest.raises(ValueError, match="one obstacle"):
         SharedArmScenario(**{f.name: getattr(sc, f.name) for f in dataclasses.fields(sc)})
+
+
+SPEC = """
+name = "arm_shared_batch"
+family = "arm"
+seed = 5
+n_rollouts = 3
+methods = ["proposed", "unfiltered"]
+engine = "{engine}"
+[parameters]
+n_obstacles = 1
+duration = 0.3
+u_max = 1.0
+qd0_1 = {{ distribution = "uniform", low = 0.5, high = 1.5 }}
+obstacle1_x = -1.0
+obstacle1_y = 2.2
+obstacle1_radius = 0.1
+"""
+
+
+def test_rollouts_differing_only_in_x0_run_as_one_batch_with_the_shared_params(
+    tmp_path, monkeypatch
+):
+    from hocbf.studies.run import run_study
+    from hocbf.studies.spec import load_spec
+    from hocbf.studies.store import StudyStore
+
+    monkeypatch.setattr(SharedArmScenario, "rollout_compile", "vm")  # no C build in a test
+    rows = {}
+    for engine in ("auto", "simulate"):
+        path = tmp_path / f"{engine}.toml"
+        path.write_text(SPEC.format(engine=engine))
+        db = tmp_path / f"{engine}.sqlite"
+        run_study(load_spec(path), db, workers=1, stream=io.StringIO())
+        with StudyStore.open(db) as store:
+            rows[engine] = store.rows()
+    assert {r["metrics"]["engine"] for r in rows["auto"]} == {"rollout_batch"}
+    assert sum(r["infeasible_qps"] for r in rows["auto"]) > 0
+    for a, b in zip(rows["auto"], rows["simulate"], strict=True):
+        assert (a["rollout_index"], a["method"], a["status"]) == (
+            b["rollout_index"], b["method"], b["status"]
+        )  # fmt: skip
+        assert (a["infeasible_qps"], a["qp_steps"]) == (b["infeasible_qps"], b["qp_steps"])
+        assert a["min_b"] == pytest.approx(b["min_b"], rel=1e-8, abs=1e-10)
