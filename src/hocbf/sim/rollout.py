@@ -547,21 +547,24 @@ class _Run:
         return Trajectory(self.t, self.xs, self.us, self.u_noms, self.status, info, meta)
 
 
-_RK4: dict[int, tuple[ControlAffineSystem, CompiledFunction]] = {}
+_RK4: dict[int, tuple[ControlAffineSystem, CompiledFunction, threading.Lock]] = {}
 
 
 def _rk4_step(system: ControlAffineSystem, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     """x after one RK4 step: simulate's RK4 Function in the VM (the same numbers), on
-    buffers kept per system (a plain call converts every argument: 50 us on the arm)."""
+    buffers kept per system (a plain call converts every argument: 50 us on the arm);
+    the lock keeps rollouts in several threads off each other's buffers."""
     hit = _RK4.get(id(system))
     if hit is None or hit[0] is not system:
         if len(_RK4) >= _CACHE_SIZE:
-            _RK4.pop(next(iter(_RK4)))
-        hit = _RK4[id(system)] = (system, CompiledFunction(rk4_step_function(system), "vm"))
-    fn = hit[1]
-    fn.inputs[0][:], fn.inputs[1][:], fn.inputs[2][0] = x, u, dt
-    fn.evaluate()
-    return fn.outputs[0].copy()
+            _RK4.pop(next(iter(_RK4)), None)
+        fn = CompiledFunction(rk4_step_function(system), "vm")
+        hit = _RK4[id(system)] = (system, fn, threading.Lock())
+    _, fn, lock = hit
+    with lock:
+        fn.inputs[0][:], fn.inputs[1][:], fn.inputs[2][0] = x, u, dt
+        fn.evaluate()
+        return fn.outputs[0].copy()
 
 
 def _checked_input(value: Any, q: int, what: str, k: int, t: float) -> np.ndarray:
