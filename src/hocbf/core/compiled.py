@@ -226,12 +226,26 @@ def _trusted_folder() -> Path:
 
 def library_path(function: ca.Function, compiler: str) -> tuple[Path, str]:
     """(path under :func:`cache_dir`, C source) of ``function``'s compiled library."""
-    renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
-    generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
-    generator.add(renamed)
-    source = generator.dump()
-    digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
-    return cache_dir() / f"{_SYMBOL}_{digest[:32]}.so", source
+    key = (id(function), compiler)
+    hit = _SOURCES.get(key)
+    if hit is None or hit[0] is not function:
+        renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
+        generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
+        generator.add(renamed)
+        source = generator.dump()
+        digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
+        if len(_SOURCES) >= _SOURCES_SIZE:
+            _SOURCES.pop(next(iter(_SOURCES)))
+        hit = _SOURCES[key] = (function, f"{_SYMBOL}_{digest[:32]}.so", source)
+    return cache_dir() / hit[1], hit[2]
+
+
+# (Function, compiler) -> (the Function, library file name, C source), per process: the
+# code generation and hash cost about 5 ms for the arm's QP (55), paid again by every
+# filter that shares one step Function (SafetyFilter.with_bounds, one per study rollout).
+# Only these are kept; every load still checks the file and compares with the VM.
+_SOURCES: dict[tuple[int, str], tuple[ca.Function, str, str]] = {}
+_SOURCES_SIZE = 32
 
 
 def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:

@@ -60,12 +60,14 @@ class Trajectory:
         status (``info["qp_status"]``): ``count(INFEASIBLE)`` includes infeasible QPs
         at overlaps.
         """
-        n = sum(s is status for s in self.status)
+        # elementwise == on the object arrays: an enum member equals only itself
+        hits = np.asarray(self.status == status, dtype=bool)
+        n = int(hits.sum())
         qp = self.info.get("qp_status")
         if status is not QPStatus.OVERLAP and qp is not None:
-            n += sum(q is status for s, q in zip(self.status, qp, strict=True)
-                     if s is QPStatus.OVERLAP)  # fmt: skip
-        return int(n)
+            overlap = np.asarray(self.status == QPStatus.OVERLAP, dtype=bool)
+            n += int((overlap & np.asarray(np.asarray(qp, dtype=object) == status)).sum())
+        return n
 
     def barrier_values(self, barrier: Any, params: Any = None) -> np.ndarray:
         """b(t_k, x_k, p_k) at every sample, (N + 1,), in one mapped CasADi call.
@@ -232,15 +234,13 @@ def _jsonable(value: Any) -> Any:
 def infeasible_steps(traj: Trajectory) -> np.ndarray:
     """(N,) bool: steps whose QP was certified infeasible (a Type-2 overlap counts when its
     joint QP was)."""
-    status = traj.status
-    mask = np.array([s is QPStatus.INFEASIBLE for s in status], dtype=bool)
+    # elementwise == on the object arrays: an enum member equals only itself
+    status = np.asarray(traj.status, dtype=object)
+    mask = np.asarray(status == QPStatus.INFEASIBLE, dtype=bool)
     joint = traj.info.get("qp_status")
     if joint is not None:
-        mask |= np.array(
-            [
-                s is QPStatus.OVERLAP and j is QPStatus.INFEASIBLE
-                for s, j in zip(status, joint, strict=True)
-            ],
-            dtype=bool,
+        joint = np.asarray(joint, dtype=object)
+        mask |= np.asarray(status == QPStatus.OVERLAP, dtype=bool) & np.asarray(
+            joint == QPStatus.INFEASIBLE, dtype=bool
         )
     return mask

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -39,14 +41,18 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
     """The metrics of ``traj``, a run of ``scenario`` under ``method`` (from any engine)."""
     q, qd = traj.x[:, :3], traj.x[:, 3:]
     ee = _end_effector(scenario, q)
-    q_ref = scenario.reference().path(traj.t)
+    q_ref, ee_ref = _reference_path(scenario.arm, scenario.reference(), traj.t.tobytes())
     b = np.column_stack([_disc(ee, o.center, o.radius) for o in scenario.obstacles])
     between = hermite_between(q, qd, scenario.dt)
     ee_between = _end_effector(scenario, between)
     b_between = np.vstack(
         [b, np.column_stack([_disc(ee_between, o.center, o.radius) for o in scenario.obstacles])]
     )
-    psi1 = np.column_stack([_psi1(bar, traj.x) for bar in scenario.position_barriers])
+    # a scenario whose barriers take runtime parameters says them in ``params``
+    params = getattr(scenario, "params", None) or {}
+    psi1 = np.column_stack(
+        [_psi1(bar, traj.x, params.get(bar.name)) for bar in scenario.position_barriers]
+    )
     bounds = scenario.bounds()
     lower, upper = (np.array(v) for v in zip(*(bounds.at(t) for t in traj.t[:-1]), strict=True))
     infeasible = infeasible_steps(traj)
@@ -59,7 +65,7 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
         b=b,
         psi1=psi1,
         ee=ee,
-        ee_ref=_end_effector(scenario, q_ref),
+        ee_ref=ee_ref,
         lower=lower,
         upper=upper,
         metrics=metrics,
@@ -67,17 +73,38 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
 
 
 def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
+    return _positions(scenario.arm, q)
+
+
+def _positions(model: Any, q: np.ndarray) -> np.ndarray:
+    return np.asarray(_end_effector_map(model, q.shape[0])(q.T)).T
+
+
+@functools.lru_cache(maxsize=8)
+def _reference_path(model: Any, reference: Any, t: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """(q_ref, its end-effector path) at the times t (float64 bytes), read-only: every
+    method and rollout of a study with one reference shares them."""
+    q_ref = reference.path(np.frombuffer(t, dtype=float))
+    ee_ref = _positions(model, q_ref)
+    for arr in (q_ref, ee_ref):
+        arr.setflags(write=False)
+    return q_ref, ee_ref
+
+
+@functools.lru_cache(maxsize=16)
+def _end_effector_map(model: Any, n: int) -> ca.Function:
+    """(x_e, y_e) at n joint vectors (3, n) -> (2, n); kept, since a study measures
+    thousands of runs of one arm (and building the map costs more than evaluating it)."""
     sym = ca.SX.sym("q", 3)
-    fn = ca.Function("ee", [sym], [scenario.arm.end_effector(sym)]).map(q.shape[0])
-    return np.asarray(fn(q.T)).T
+    return ca.Function("ee", [sym], [model.end_effector(sym)]).map(n)
 
 
 def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndarray:
     return np.sum((ee - np.asarray(center)) ** 2, axis=1) - radius**2
 
 
-def _psi1(barrier, x: np.ndarray) -> np.ndarray:
-    return barrier.psi_samples(x)[:, 1]
+def _psi1(barrier, x: np.ndarray, params=None) -> np.ndarray:
+    return barrier.psi_samples(x, params=params)[:, 1]
 
 
 def hermite_between(q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
