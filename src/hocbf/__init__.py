@@ -15,6 +15,7 @@ from hocbf.core.feasibility import FeasibilityConstraint, FeasibilityForm
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import (
     BoundsError,
+    CompileError,
     DimensionError,
     HocbfError,
     InfeasibleQPError,
@@ -44,6 +45,7 @@ __all__ = [
     "CLF",
     "BoundsError",
     "CompilableController",
+    "CompileError",
     "ControlAffineSystem",
     "DimensionError",
     "EnergyBarrier",

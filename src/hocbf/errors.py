@@ -59,6 +59,12 @@ class NotCompilableError(HocbfError, TypeError):
     """
 
 
+class CompileError(HocbfError, RuntimeError):
+    """Compiled C was required (``compile="jit"``) but cannot be had: no C compiler works
+    here, the build failed, or the compiled code disagrees with CasADi's virtual machine.
+    The one error of :mod:`hocbf.core.compiled`, for single steps and rollouts alike."""
+
+
 class StudySpecError(HocbfError, ValueError):
     """A study spec is malformed: the message names the field and what was expected."""
 

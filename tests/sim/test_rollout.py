@@ -7,6 +7,7 @@ import pytest
 import hocbf
 from hocbf import NotCompilableError, QPStatus, rollout, rollout_batch, simulate
 from hocbf.controllers import PID
+from hocbf.core.compiled import find_compiler
 from hocbf.filters.type2_filter import symbolic_activation
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
 from hocbf.scenarios.registry import get_scenario
@@ -133,7 +134,7 @@ def test_batched_rollout_equals_single_rollouts(compile):
     x0s = sc.x0 + np.array(offsets)
     kwargs = dict(dt=sc.dt, duration=0.6, compile=compile)
     batch = rollout_batch(sc.arm.system, ctrl, flt, x0s, threads=2, **kwargs)
-    has_jit = hocbf.sim.compiled_step.jit_options() is not None
+    has_jit = find_compiler() is not None
     assert len(batch) == len(x0s)
     for x0, traj in zip(x0s, batch, strict=True):
         single = rollout(sc.arm.system, ctrl, flt, x0=x0, **kwargs)
@@ -209,13 +210,14 @@ def test_a_changed_filter_parameter_is_compiled_afresh():
 
 
 def test_without_a_c_compiler_auto_uses_the_virtual_machine_and_jit_says_why(monkeypatch):
-    monkeypatch.setattr(hocbf.sim.compiled_step.shutil, "which", lambda name: None)
+    monkeypatch.setattr(hocbf.core.compiled, "find_compiler", lambda: None)
     sc = get_scenario("case1")
     flt, ctrl = sc.safety_filter("no_feasibility_constraint"), sc.controller()
     kwargs = dict(x0=sc.x0, dt=sc.dt, duration=0.05)
-    traj = rollout(sc.arm.system, ctrl, flt, compile="auto", **kwargs)
+    with pytest.warns(RuntimeWarning, match="no C compiler"):
+        traj = rollout(sc.arm.system, ctrl, flt, compile="auto", **kwargs)
     assert traj.metadata["rollout"]["jit"] is False
-    with pytest.raises(NotCompilableError, match="needs a C compiler"):
+    with pytest.raises(hocbf.CompileError, match="no C compiler"):
         rollout(sc.arm.system, ctrl, flt, compile="jit", **kwargs)
     with pytest.raises(ValueError, match="compile must be one of"):
         rollout(sc.arm.system, ctrl, flt, compile="fast", **kwargs)
@@ -289,7 +291,7 @@ def test_jit_build_leaves_no_files_in_the_working_directory(tmp_path, monkeypatc
     bar = hocbf.HOCBF(sys, lambda x: 1.0 - x[0], [hocbf.Linear(1.0), hocbf.Linear(1.0)])
     flt = hocbf.HOCBFFilter(sys, bar, hocbf.InputBounds([-1.0], [1.0]))
     traj = rollout(sys, Constant(0.5), flt, x0=[0.0, 0.0], dt=0.01, duration=0.5)
-    assert traj.metadata["rollout"]["jit"] is (hocbf.sim.compiled_step.jit_options() is not None)
+    assert traj.metadata["rollout"]["jit"] is (find_compiler() is not None)
     assert list(tmp_path.iterdir()) == []
 
 

@@ -7,8 +7,15 @@ Function's own cost, which the C compiler cuts by 5-15x against CasADi's virtual
 Compiled code is cached on disk (``$HOCBF_CACHE_DIR``, else ``$XDG_CACHE_HOME/hocbf``,
 else ``~/.cache/hocbf``), keyed by the SHA-256 of the generated C source, the compiler and
 its flags, so a study that builds the same filter thousands of times compiles it once.
-Every compiled Function is checked against the virtual machine at a random point before
-use; a mismatch or a failed compile falls back to the virtual machine with a warning.
+Every compiled Function is checked against the virtual machine before use (at a random
+point, or at one the caller knows to be meaningful: :func:`compile_native`); a mismatch or
+a failed compile falls back to the virtual machine with a warning (``compile="auto"``) or
+raises :class:`CompileError` (``compile="jit"``).
+
+Generated code that calls DAQP (a ``conic`` node with the "daqp" plugin, as in the
+compiled rollout's step) is built against the DAQP of the CasADi wheel: its headers
+(``<casadi>/include``) and ``libdaqp`` (linked with an rpath). Those flags are part of
+the cache key.
 
 Loading a library runs its code (constructors run inside ``dlopen``, before any check),
 so the cache is trusted only when no one else can write it: the folder is created 0700;
@@ -29,25 +36,28 @@ import stat
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from hocbf.core.options import parse_option
-from hocbf.errors import HocbfError
+from hocbf.errors import CompileError
 
 # No fused multiply-add contraction: the C code then repeats the VM's arithmetic exactly
-# (gcc contracts by default where the target has FMA, e.g. on arm64).
-FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+# (gcc contracts by default where the target has FMA, e.g. on arm64). No semantic
+# interposition: the generated helpers (fabs, fmin, copy, ...) are inlined instead of
+# called through the PLT (15% of the rollout's step; the arithmetic is unchanged).
+FLAGS = ("-O2", "-ffp-contract=off", "-fno-semantic-interposition", "-fPIC", "-shared")
 # Symbol name inside every cached library; each library is loaded on its own, so one name
 # serves all (CasADi resolves it per library).
 _SYMBOL = "hocbf_fn"
+# What CasADi's code generator writes for a conic node solved by DAQP.
+_DAQP_INCLUDE = "#include <daqp/api.h>"
 
 
-class CompileError(HocbfError, RuntimeError):
-    """``compile="jit"`` was asked for but no C compiler works here."""
+__all__ = ["FLAGS", "CompileError", "CompileMode", "CompiledFunction", "compile_native"]
 
 
 class CompileMode(enum.Enum):
@@ -100,7 +110,7 @@ class CompiledFunction:
         self.compiled = False
         impl = function
         if mode is not CompileMode.VM:
-            native = _native(function, mode)
+            native = compile_native(function, mode)
             if native is not None:
                 impl, self.compiled = native, True
         self._impl = impl  # the buffer refers to it: keep it alive
@@ -151,14 +161,41 @@ def cache_dir() -> Path:
     return Path(base) / "hocbf"
 
 
-def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
-    """The compiled, checked Function, or None (AUTO) / CompileError (JIT) when impossible."""
+def compile_native(
+    function: ca.Function,
+    mode: CompileMode | str,
+    *,
+    check_at: Sequence[np.ndarray] | None = None,
+    failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
+    copy: int = 0,
+) -> ca.Function | None:
+    """``function`` compiled to C (cached) and checked against the VM, loaded as an external.
+
+    Args:
+        function: a dense CasADi Function.
+        mode: ``"auto"`` returns None (with a warning) when no compiler works or the check
+            fails; ``"jit"`` raises :class:`CompileError` then.
+        check_at: the inputs (one array per input) at which the compiled code must agree
+            with the VM (default: a seeded random point). Give a meaningful point where a
+            random one may make the code fail on purpose (a DAQP node aborts the C call
+            where DAQP reports failure).
+        failure_expected: given the VM's outputs at ``check_at``, True when the compiled
+            call is expected to fail there (e.g. the VM's own verdict says DAQP failed);
+            then a failing call passes the check (it failed exactly where the VM says it
+            must) and nothing else is compared. Without it a failing call is a mismatch.
+        copy: > 0 builds a separate library file (the same code): each file, loaded on
+            its own, has its own static memory, so copies may run concurrently.
+
+    Returns:
+        The external Function, or None (``"auto"`` only).
+    """
+    mode = CompileMode.parse(mode)
     compiler = find_compiler()
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
-        native = _load_or_build(function, compiler)
-        _check_against_vm(function, native)
+        native = _load_or_build(function, compiler, copy)
+        _check_against_vm(function, native, check_at, failure_expected)
     except (CompileError, OSError, RuntimeError, subprocess.SubprocessError) as err:
         if mode is CompileMode.JIT:
             raise CompileError(f"cannot compile {function.name()}: {err}") from err
@@ -169,6 +206,21 @@ def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
         )
         return None
     return native
+
+
+def extra_flags(source: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(compile, link) flags that ``source`` needs beyond :data:`FLAGS`: the DAQP of the
+    CasADi wheel when the generated code calls DAQP, else none.
+
+    Raises:
+        CompileError: the code calls DAQP but the wheel has no DAQP headers.
+    """
+    if _DAQP_INCLUDE not in source:
+        return (), ()
+    root = Path(ca.__file__).parent
+    if not (root / "include" / "daqp" / "api.h").exists():
+        raise CompileError(f"the generated code calls DAQP, but {root / 'include'} has no DAQP")
+    return (f"-I{root / 'include'}",), (f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}")
 
 
 def unsafe_reason(path: Path) -> str | None:
@@ -224,18 +276,25 @@ def _trusted_folder() -> Path:
     return _private_dir()
 
 
-def library_path(function: ca.Function, compiler: str) -> tuple[Path, str]:
-    """(path under :func:`cache_dir`, C source) of ``function``'s compiled library."""
-    renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
+def library_path(function: ca.Function, compiler: str, copy: int = 0) -> tuple[Path, str]:
+    """(path under :func:`cache_dir`, C source) of ``function``'s compiled library.
+
+    The name holds the SHA-256 of the source, the compiler and every flag (with
+    :func:`extra_flags`), and ``copy`` when > 0 (see :func:`compile_native`)."""
+    symbols = function.sx_in() if function.is_a("SXFunction") else function.mx_in()
+    renamed = ca.Function(_SYMBOL, symbols, function.call(symbols))
     generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
     generator.add(renamed)
     source = generator.dump()
-    digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
-    return cache_dir() / f"{_SYMBOL}_{digest[:32]}.so", source
+    cflags, lflags = extra_flags(source)
+    key = "\0".join((source, compiler, *FLAGS, *cflags, *lflags))
+    digest = hashlib.sha256(key.encode()).hexdigest()
+    suffix = f"_copy{copy}" if copy else ""
+    return cache_dir() / f"{_SYMBOL}_{digest[:32]}{suffix}.so", source
 
 
-def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:
-    cached, source = library_path(function, compiler)
+def _load_or_build(function: ca.Function, compiler: str, copy: int = 0) -> ca.Function:
+    cached, source = library_path(function, compiler, copy)
     folder = _trusted_folder()
     library = folder / cached.name
     if os.path.lexists(library):
@@ -260,8 +319,9 @@ def _build(source: str, compiler: str, library: Path) -> None:
         c_file = Path(tmp) / f"{_SYMBOL}.c"
         c_file.write_text(source)
         out = Path(tmp) / library.name
+        cflags, lflags = extra_flags(source)
         run = subprocess.run(
-            [compiler, *FLAGS, str(c_file), "-o", str(out), "-lm"],
+            [compiler, *FLAGS, *cflags, str(c_file), "-o", str(out), *lflags, "-lm"],
             capture_output=True,
             text=True,
             timeout=600,
@@ -273,12 +333,25 @@ def _build(source: str, compiler: str, library: Path) -> None:
         os.replace(out, library)
 
 
-def _check_against_vm(function: ca.Function, native: ca.Function) -> None:
-    """Both evaluations agree at a random point, or CompileError (stale or foreign code)."""
-    rng = np.random.default_rng(12345)
-    args = [ca.DM(rng.standard_normal(function.nnz_in(i))) for i in range(function.n_in())]
+def _check_against_vm(
+    function: ca.Function,
+    native: ca.Function,
+    check_at: Sequence[np.ndarray] | None = None,
+    failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
+) -> None:
+    """Both evaluations agree (see :func:`compile_native`), or CompileError (stale or
+    foreign code)."""
+    if check_at is None:
+        rng = np.random.default_rng(12345)
+        check_at = [rng.standard_normal(function.nnz_in(i)) for i in range(function.n_in())]
+    args = [ca.DM(np.asarray(v, dtype=float).reshape(-1)) for v in check_at]
     want = [np.asarray(v, dtype=float).ravel() for v in function.call(args)]
-    got = [np.asarray(v, dtype=float).ravel() for v in native.call(args)]
+    try:
+        got = [np.asarray(v, dtype=float).ravel() for v in native.call(args)]
+    except RuntimeError as err:
+        if failure_expected is not None and failure_expected(want):
+            return
+        raise CompileError(f"compiled code failed where the VM did not: {err}") from err
     if len(want) != len(got):
         raise CompileError("compiled code has a different number of outputs")
     for j, (w, g) in enumerate(zip(want, got, strict=True)):

@@ -29,7 +29,8 @@ from hocbf.core.compiled import CompiledFunction
 from hocbf.errors import DimensionError
 from hocbf.qp.backends import daqp_result, load_backend
 from hocbf.qp.daqp_direct import direct_solver
-from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPSolution, QPStatus
+from hocbf.qp.measure import unit_rows, worst_violation
+from hocbf.qp.problem import QP, QPSolution, QPStatus
 from hocbf.qp.solve import OPTIMAL_REASON, verify
 from hocbf.qp.verify import PRIMAL_TOL
 
@@ -178,23 +179,17 @@ def _prepare_function(n: int, k: int) -> ca.Function:
     ``max(||a_i||_inf, ROW_NORM_FLOOR)`` (qp.problem.row_scales), the box part copied."""
     a_flat = ca.SX.sym("A", n * k)
     lo = ca.SX.sym("blower", n + k)
-    rows, rhs = [], []
-    for i in range(k):
-        row = a_flat[i * n : (i + 1) * n]
-        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(row)))
-        rows.append(row / scale)
-        rhs.append(lo[n + i] / scale)
-    a_out = ca.vertcat(*rows) if k else ca.SX(0, 1)
-    return ca.Function(
-        "qp_prepare", [a_flat, lo], [ca.densify(a_out), ca.densify(ca.vertcat(lo[:n], *rhs))]
-    )
+    rows, rhs = unit_rows(ca.reshape(a_flat, n, k).T, lo[n:])
+    outputs = [ca.densify(ca.vec(rows.T)), ca.densify(ca.vertcat(lo[:n], rhs))]
+    return ca.Function("qp_prepare", [a_flat, lo], outputs)
 
 
 def _residual_function(n: int, k: int) -> ca.Function:
     """(u, scaled A row-major, scaled blower, bupper, H, f) -> [residual, data sum, box
     faults], and u clipped to the box.
 
-    residual: the measure of qp.verify, the rows being already divided by their scales.
+    residual: :func:`hocbf.qp.measure.worst_violation` (qp.verify's measure; the rows
+        are already divided by their scales).
     data sum: of u, the rows' gaps ``c_i - a_i u``, H and f; finite iff all of them are,
         and a NaN/inf entry of a row or of c makes its gap NaN/inf (an overflow only sends
         the step to the general check, which names the entry or clears it).
@@ -208,17 +203,14 @@ def _residual_function(n: int, k: int) -> ca.Function:
     hi = ca.SX.sym("bupper", n + k)
     h_flat = ca.SX.sym("H", n * n)
     f = ca.SX.sym("f", n)
-    worst = ca.SX(0.0)
+    A = ca.reshape(a_flat, n, k).T  # row-major data
+    worst = worst_violation(A, lo[n:], u, lo[:n], hi[:n])
     ordered = ca.SX(0.0)
     for j in range(n):
-        worst = ca.fmax(worst, ca.fmax(lo[j] - u[j], u[j] - hi[j]))
         ordered += lo[j] <= hi[j]
     total = ca.sum1(u) + ca.sum1(h_flat) + ca.sum1(f)
     for i in range(k):
-        row = a_flat[i * n : (i + 1) * n]
-        gap = lo[n + i] - ca.dot(row, u)
-        worst = ca.fmax(worst, gap)
-        total += gap
+        total += lo[n + i] - ca.dot(A[i, :].T, u)
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
     return ca.Function(
         "qp_residual",

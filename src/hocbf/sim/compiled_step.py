@@ -3,35 +3,36 @@
 The step maps (x_k, z_k, w_k) to (x_{k+1}, z_{k+1}, out_k): z is the controller's state,
 w_k the step's time-only inputs (the controller's schedule and the input box with its
 rates, evaluated numerically per step exactly as the Python path evaluates them), and
-out_k the data the rollout needs to verify the step afterwards (the QP rows, the solver's
-point and multipliers) plus the filter's diagnostics. The QP is solved by DAQP through
-CasADi's ``conic`` plugin. ``mapaccum`` chains the step over a chunk of the horizon.
+out_k the applied and nominal inputs, the filter's diagnostics and the step's verdict.
+The QP is solved by DAQP through CasADi's ``conic`` plugin; the verdict is computed in
+the step from the QP data (the residual of :mod:`hocbf.qp.measure` and the KKT
+conditions with the solver's multipliers), independently of what DAQP claimed, so the
+rollout only reads one code per step. ``mapaccum`` chains the step over a chunk.
 
-With a C compiler the step is JIT-compiled (CasADi's shell compiler, gcc -O2, DAQP linked
-from the CasADi wheel); otherwise CasADi's virtual machine evaluates it.
+With a C compiler the step goes through :mod:`hocbf.core.compiled` (its flags, its cache,
+its check against the VM, :class:`hocbf.CompileError`; DAQP linked from the CasADi wheel)
+and is loaded as an external; otherwise CasADi's virtual machine evaluates it.
 """
 
 from __future__ import annotations
 
-import atexit
-import os
-import shutil
-import tempfile
+import enum
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
 
 from hocbf.core.bounds import InputBounds
-from hocbf.core.compiled import CompileMode
+from hocbf.core.compiled import CompileMode, compile_native
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
+from hocbf.qp.measure import finite, verdict_function
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
 
@@ -58,42 +59,21 @@ class CompilableController(Protocol):
         ...
 
 
-def jit_options() -> dict[str, Any] | None:
-    """CasADi JIT options (gcc -O2, DAQP from the CasADi wheel), or None if unavailable.
+class Verdict(enum.IntEnum):
+    """The step's verdict (output ``verdict``); anything but TRUSTED goes to Python."""
 
-    Sources and libraries go to one temporary directory per process, removed at exit
-    (CasADi would write them to the working directory and keep them while loaded).
-    """
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    root = Path(ca.__file__).parent
-    if compiler is None or not (root / "include" / "daqp" / "api.h").exists():
-        return None
-    directory = _jit_directory()
-    return {
-        "jit": True,
-        "compiler": "shell",
-        "jit_cleanup": False,  # the directory is removed at exit instead
-        "jit_name": "hocbf_step",
-        "jit_options": {
-            "compiler": compiler,
-            "compiler_flags": ["-O2", f"-I{root / 'include'}"],
-            "linker_flags": [f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}"],
-            "directory": f"{directory}{os.sep}",
-            "cleanup": False,
-            "verbose": False,
-        },
-    }
+    TRUSTED = 0
+    NON_FINITE = 1  # the next state, u or u_nom is not finite
+    NON_FINITE_QP = 2  # the step's QP data are not finite (the driver names the entry)
+    UNVERIFIED_QP = 3  # the point fails the residual or the KKT check (infeasible, failed)
 
 
-_JIT_DIRECTORY: list[Path] = []
-
-
-def _jit_directory() -> Path:
-    if not _JIT_DIRECTORY:
-        path = Path(tempfile.mkdtemp(prefix="hocbf-jit-"))
-        atexit.register(shutil.rmtree, path, ignore_errors=True)
-        _JIT_DIRECTORY.append(path)
-    return _JIT_DIRECTORY[0]
+REASONS = {
+    Verdict.NON_FINITE: "non_finite",
+    Verdict.NON_FINITE_QP: "non_finite_qp",
+    Verdict.UNVERIFIED_QP: "unverified_qp",
+}
+"""The rollout's name (``metadata["rollout"]["python_reasons"]``) of each verdict."""
 
 
 @dataclass
@@ -101,15 +81,17 @@ class CompiledStep:
     """The step Function and what is needed to feed it and read its outputs.
 
     Attributes:
-        function: (x (n,), z (nz,), w (p,)) -> (x_next, z_next, out); JIT-compiled when
-            ``jit``. vm_function: the same graph in CasADi's virtual machine. Generated C
-            code aborts the whole call where DAQP reports failure (``error_on_fail`` is not
-            honoured there), so a chunk whose JIT call fails is rerun in the VM.
-        layout: names of the blocks of ``out`` (u, u_nom, and with a filter the step
-            Function's outputs, the solver's z, lam_a, lam_x and the post diagnostics).
+        function: (x (n,), z (nz,), w (p,)) -> (x_next, z_next, out); the compiled
+            external when ``jit``. vm_function: the same graph in CasADi's virtual
+            machine. Generated C code aborts the whole call where DAQP reports failure
+            (``error_on_fail`` is not honoured there), so a chunk whose compiled call
+            fails is rerun in the VM.
+        layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
+            and with a filter use_qp, flags, residual, diag and post.
         step: the filter's :class:`FilterStep` (None unfiltered).
         n_filter_inputs: the schedule columns after the controller's (box, rates, t, p, s).
         jit: whether ``function`` is compiled C. compile_s: build time [s].
+        check_at: the point (x, z, w) at which compiled code is checked against the VM.
     """
 
     function: ca.Function
@@ -121,7 +103,7 @@ class CompiledStep:
     compile_s: float
     controller: CompilableController
     bounds: InputBounds | None
-    jit_opts: dict[str, Any] | None = None
+    check_at: tuple[np.ndarray, ...] | None = None
     _copies: list[ca.Function] = field(default_factory=list)
     _locks: dict[int, threading.Lock] = field(default_factory=dict)
     _chunks: dict[tuple[int, int, int, bool, int], BufferedCall] = field(default_factory=dict)
@@ -135,10 +117,10 @@ class CompiledStep:
         X (batch * length, n), Z and OUT likewise: row b * length + j is step j of run b
         (the state after it, for X and Z). ``vm`` selects the virtual-machine step.
 
-        The JIT code is not thread-safe (concurrent calls of one compiled step came back
-        aborted or NaN, in a CasADi thread map and from Python threads alike), so JIT
-        batches are mapped serially and concurrent callers each use their own ``copy``,
-        a separately compiled library.
+        The compiled code is not thread-safe (its DAQP node keeps static memory:
+        concurrent calls of one library came back aborted or NaN, in a CasADi thread map
+        and from Python threads alike), so compiled batches are mapped serially and
+        concurrent callers each use their own ``copy``, a separate library file.
         """
         vm = vm or not self.jit
         key = (length, batch, threads, vm, 0 if vm else copy)
@@ -152,16 +134,34 @@ class CompiledStep:
             call = self._chunks[key] = BufferedCall(fn, lock)
         return call
 
+    def compile(self, mode: CompileMode, check_at: Sequence[np.ndarray]) -> None:
+        """Use compiled C from now on, checked against the VM at ``check_at`` (x, z, w)
+        (``"auto"``: stays in the VM, with a warning, when that fails)."""
+        self.check_at = tuple(np.asarray(v, dtype=float).reshape(-1) for v in check_at)
+        native = self._native(mode, 0)
+        if native is not None:
+            self.function, self.jit = native, True
+
+    def _native(self, mode: CompileMode, copy: int) -> ca.Function | None:
+        verdict = self.layout.slices["verdict"]
+
+        def daqp_fails(want: list[np.ndarray]) -> bool:
+            # C code aborts where DAQP fails; the VM's verdict at that point says so
+            return bool(want[2][verdict][0] == Verdict.UNVERIFIED_QP)
+
+        return compile_native(
+            self.vm_function, mode, check_at=self.check_at, failure_expected=daqp_fails, copy=copy
+        )
+
     def jit_copy(self, copy: int) -> ca.Function:
-        """JIT step number ``copy`` (0 is ``function``; others are compiled on first use)."""
-        if copy == 0 or self.jit_opts is None:
+        """Compiled step number ``copy`` (0 is ``function``; others are built on first use,
+        each its own library file)."""
+        if copy == 0 or not self.jit:
             return self.function
         while len(self._copies) < copy:
-            fn = self.vm_function
-            inputs = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
-            name = f"closed_loop_step_copy{len(self._copies) + 1}"
-            outputs = list(fn(*inputs))
-            self._copies.append(ca.Function(name, inputs, outputs, self.jit_opts))
+            native = self._native(CompileMode.JIT, len(self._copies) + 1)
+            assert native is not None  # JIT raises instead
+            self._copies.append(native)
         return self._copies[copy - 1]
 
     def schedule(
@@ -242,11 +242,18 @@ def compile_step(
     safety_filter: Any,
     dt: float,
     mode: CompileMode,
+    check_at: Sequence[np.ndarray] | None = None,
 ) -> CompiledStep:
     """Build the step Function; NotCompilableError if a part has no symbolic form.
 
     The filter enters through its one step Function (docs/architecture.md): the rollout
-    evaluates exactly what :meth:`hocbf.SafetyFilter.solve` evaluates.
+    evaluates exactly what :meth:`hocbf.SafetyFilter.solve` evaluates. Unless ``mode`` is
+    VM the step is compiled (see :meth:`CompiledStep.compile`) and checked at
+    ``check_at`` = (x, z, w), by default the origin, the controller's initial state and
+    the inputs at t = 0 with zero parameters (the rollout passes its own first step).
+
+    Raises:
+        NotCompilableError: as above. CompileError: ``mode`` JIT and no working compiler.
     """
     if not isinstance(controller, CompilableController):
         raise NotCompilableError(
@@ -311,27 +318,34 @@ def compile_step(
             [x, z, w_all],
             [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag],
         )
-    opts = None if mode is CompileMode.VM else jit_options()
-    if opts is None and mode is CompileMode.JIT:
-        raise NotCompilableError(
-            "compile='jit' needs a C compiler (gcc or cc on PATH) and the DAQP headers of the "
-            "CasADi wheel; use compile='auto' to fall back to CasADi's virtual machine"
-        )
     args = (system, terms, step, n, nz, w_all.numel(), p_c, q, dt)
-    vm_function, layout = _step_function(*args, None)
-    function = vm_function if opts is None else _step_function(*args, opts)[0]
-    return CompiledStep(
-        function=function,
+    vm_function, layout = _step_function(*args)
+    compiled = CompiledStep(
+        function=vm_function,
         vm_function=vm_function,
         layout=layout,
         step=step,
         n_filter_inputs=filter_inputs,
-        jit=opts is not None,
-        jit_opts=opts,
-        compile_s=time.perf_counter() - started,
+        jit=False,
+        compile_s=0.0,
         controller=controller,
         bounds=None if safety_filter is None else safety_filter.bounds,
     )
+    if mode is not CompileMode.VM:
+        if check_at is None:
+            check_at = (np.zeros(n), controller.initial_state(), _default_inputs(compiled))
+        compiled.compile(mode, check_at)
+    compiled.compile_s = time.perf_counter() - started
+    return compiled
+
+
+def _default_inputs(compiled: CompiledStep) -> np.ndarray:
+    """One schedule row at t = 0 with zero parameters and the filter's live settings."""
+    step = compiled.step
+    if step is None:
+        return compiled.schedule(np.zeros(1))[0]
+    settings = np.array([s.default for s in step.settings])
+    return compiled.schedule(np.zeros(1), np.zeros(step.n_params), settings)[0]
 
 
 def _step_function(
@@ -344,51 +358,64 @@ def _step_function(
     p_c: int,
     q: int,
     dt: float,
-    opts: dict[str, Any] | None,
 ) -> tuple[ca.Function, Outputs]:
-    """The MX step: SX terms, the DAQP conic, the clip and RK4; JIT-compiled with ``opts``."""
+    """The MX step: SX terms, the DAQP conic, the verdict, the clip and RK4."""
     x, z, w = ca.MX.sym("x", n), ca.MX.sym("z", nz), ca.MX.sym("w", p)
     rk4 = rk4_step_function(system)
     layout = Outputs()
     if step is None:
         u_nom, z_next = terms(x, z, w)
         u = u_nom
-        layout.add("u", u)
-        layout.add("u_nom", u_nom)
-    else:
-        u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
-        n_z, k = step.nz, step.k
-        box = w[p_c : p_c + 4 * q]
-        lo, hi = box[:q], box[q : 2 * q]
-        t = w[p_c + 4 * q]
-        rest = w[p_c + 4 * q + 1 :]
-        # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
-        H = step.hessian
-        diagonal = bool(np.all(np.diag(np.diag(H)) == H))
-        h_sparsity = ca.Sparsity.diag(n_z) if diagonal else ca.Sparsity.dense(n_z, n_z)
-        solver = ca.conic(
-            "filter_qp",
-            "daqp",
-            {"h": h_sparsity, "a": ca.Sparsity.dense(k, n_z)},
-            {"error_on_fail": False},
+        x_next = rk4(x, u, dt)
+        code = ca.if_else(
+            finite(ca.vertcat(x_next, u)), float(Verdict.TRUSTED), float(Verdict.NON_FINITE)
         )
-        h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
-        sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
-                     ubx=bupper[:n_z])  # fmt: skip
-        z_qp = sol["x"]
-        # A verified point is clipped into the box (removes round-off only), as the driver does.
-        u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
-        z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
-        post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
-                                  rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
-        for name, expr in (
-            ("u", u), ("u_nom", u_nom), ("z", z_qp), ("lam_a", sol["lam_a"]),
-            ("lam_x", sol["lam_x"]), ("f", f), ("At", At), ("blower", blower),
-            ("bupper", bupper), ("use_qp", use_qp), ("flags", flags), ("diag", diag),
-            ("post", post),
-        ):  # fmt: skip
+        for name, expr in (("u", u), ("u_nom", u_nom), ("verdict", code)):
             layout.add(name, expr)
+        return _closed_loop(x, z, w, x_next, z_next, layout), layout
+    u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
+    n_z, k = step.nz, step.k
+    box = w[p_c : p_c + 4 * q]
+    lo, hi = box[:q], box[q : 2 * q]
+    t = w[p_c + 4 * q]
+    rest = w[p_c + 4 * q + 1 :]
+    # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
+    H = step.hessian
+    diagonal = bool(np.all(np.diag(np.diag(H)) == H))
+    h_sparsity = ca.Sparsity.diag(n_z) if diagonal else ca.Sparsity.dense(n_z, n_z)
+    solver = ca.conic(
+        "filter_qp",
+        "daqp",
+        {"h": h_sparsity, "a": ca.Sparsity.dense(k, n_z)},
+        {"error_on_fail": False},
+    )
+    h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
+    sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
+                 ubx=bupper[:n_z])  # fmt: skip
+    z_qp = sol["x"]
+    # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
+    residual, verified = verdict_function(n_z, k)(
+        ca.DM(H), f, At, blower, bupper, z_qp, sol["lam_a"], sol["lam_x"]
+    )
+    # A verified point is clipped into the box (removes round-off only), as the driver does.
+    u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
+    z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
+    post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
+                              rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
     x_next = rk4(x, u, dt)
-    outputs = [x_next, z_next, layout.vector()]
-    fn = ca.Function("closed_loop_step", [x, z, w], outputs, opts or {})
-    return fn, layout
+    unverified = ca.logic_and(use_qp, verified < 0.5)
+    code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
+    code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
+    code = ca.if_else(finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code)
+    for name, expr in (
+        ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp), ("flags", flags),
+        ("residual", residual), ("diag", diag), ("post", post),
+    ):  # fmt: skip
+        layout.add(name, expr)
+    return _closed_loop(x, z, w, x_next, z_next, layout), layout
+
+
+def _closed_loop(x: ca.MX, z: ca.MX, w: ca.MX, x_next: ca.MX, z_next: ca.MX, layout: Outputs):
+    """The step Function; every output dense (buffers and compiled code assume it)."""
+    outputs = [ca.densify(v) for v in (x_next, z_next, layout.vector())]
+    return ca.Function("closed_loop_step", [x, z, w], outputs)

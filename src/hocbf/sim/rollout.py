@@ -1,10 +1,11 @@
 """Compiled closed-loop rollouts: ``simulate``'s loop run in CasADi, chunk by chunk.
 
 The horizon runs in chunks through a ``mapaccum`` of one compiled step (controller +
-filter QP + RK4, see :mod:`hocbf.sim.compiled_step`). After each chunk every step is
-checked in NumPy (:mod:`hocbf.sim.rollout_check`); the first step the compiled path cannot
-vouch for -- an answer that fails the residual or KKT check (an infeasible or failed QP),
-non-finite QP data or a non-finite value -- is redone exactly as :func:`hocbf.simulate` does it
+filter QP + RK4, see :mod:`hocbf.sim.compiled_step`). Every step carries its verdict,
+computed inside the step from the QP data (:mod:`hocbf.qp.measure`); the first step the
+compiled path cannot vouch for -- an answer that fails the residual or KKT check (an
+infeasible or failed QP), non-finite QP data or a non-finite value -- is redone exactly as
+:func:`hocbf.simulate` does it
 (controller, ``safety_filter.solve``, RK4), and the compiled loop restarts after it. So
 certified INFEASIBLE statuses and the least-violation fallback come from the filter
 itself, and the trajectory matches ``simulate``'s. The filter enters the loop through its
@@ -31,9 +32,9 @@ from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import PRIMAL_TOL, QPStatus
-from hocbf.sim.compiled_step import CompiledStep, compile_step, jit_options
-from hocbf.sim.rollout_check import InfoTable, chunk_kkt_ok, chunk_residuals
+from hocbf.qp import QPStatus
+from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict, compile_step
+from hocbf.sim.rollout_check import InfoTable
 from hocbf.sim.simulate import (
     StatefulController,
     check_controller_output,
@@ -79,8 +80,10 @@ def rollout(
             for :func:`hocbf.simulate`. The controller must implement
             :class:`hocbf.sim.compiled_step.CompilableController` (``hocbf.controllers.PID``
             does); the filter any :class:`hocbf.SafetyFilter` with solver "daqp".
-        compile: ``"auto"`` (JIT with gcc -O2 when a compiler is found, else CasADi's
-            virtual machine), ``"jit"`` or ``"vm"``.
+        compile: ``"auto"`` (compiled C through :mod:`hocbf.core.compiled` when a
+            compiler is found and the code checks out against the VM at the first step,
+            else CasADi's virtual machine), ``"jit"`` (C or :class:`hocbf.CompileError`)
+            or ``"vm"``.
         params: the filter's runtime parameters (see :meth:`hocbf.SafetyFilter.solve`):
             None, one value for the whole run, or a callable ``t -> value`` of time only,
             tabulated at the step times t_k into the per-step schedule (so the compiled
@@ -103,12 +106,15 @@ def rollout(
             does not have n_controls entries (as ``simulate``).
         NotCompilableError: the controller, filter or a Type-2 activation has no symbolic
             form (the message names it and the protocol to implement).
+        CompileError: ``compile="jit"`` and no working C compiler.
         SimulationError, InfeasibleQPError: as ``simulate``.
     """
     policy, n_steps, x = _checked_run(system, x0, dt, duration, on_infeasible)
     _check_loop(system, controller, safety_filter, x)
-    compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
+    compiled = _compiled(
+        system, controller, safety_filter, dt, CompileMode.parse(compile), x, params
+    )
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
     run = _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
     wall = time.perf_counter()
@@ -150,8 +156,9 @@ def rollout_batch(
     checked = [_checked_run(system, x0, dt, duration, on_infeasible) for x0 in x0s]
     policy, n_steps = checked[0][0], checked[0][1]
     _check_loop(system, controller, safety_filter, checked[0][2])
-    compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
+    mode = CompileMode.parse(compile)
+    compiled = _compiled(system, controller, safety_filter, dt, mode, checked[0][2], params)
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
     runs = [
         _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
@@ -269,15 +276,20 @@ def _checked_run(
 
 
 def _compiled(
-    system: Any, controller: Any, safety_filter: Any, dt: float, mode: CompileMode
+    system: Any,
+    controller: Any,
+    safety_filter: Any,
+    dt: float,
+    mode: CompileMode,
+    x0: np.ndarray,
+    params: Any,
 ) -> CompiledStep:
     """Build (or reuse) the step Function; the cache holds the objects, so ids stay theirs.
 
     The key also holds the objects' plain attributes, so a filter whose k_F0 (or a PID
-    whose gains) changed since the last call is compiled afresh.
+    whose gains) changed since the last call is compiled afresh. Compiled code is checked
+    against the VM at this run's first step (x0 and the inputs at t = 0).
     """
-    if mode is CompileMode.AUTO:
-        mode = CompileMode.VM if jit_options() is None else CompileMode.JIT
     objects = (system, controller, safety_filter)
     key = (*map(id, objects), *map(_fingerprint, objects), float(dt), mode)
     cache_key = getattr(controller, "cache_key", None)
@@ -290,7 +302,13 @@ def _compiled(
         if compiled.controller is not controller:
             compiled = dataclasses.replace(compiled, controller=controller)
         return compiled
-    compiled = compile_step(system, controller, safety_filter, dt, mode)
+    compiled = compile_step(system, controller, safety_filter, dt, CompileMode.VM)
+    if mode is not CompileMode.VM:
+        started = time.perf_counter()
+        _, first = _schedule(compiled, safety_filter, params, np.array([0.0, dt]))
+        z0 = np.asarray(controller.initial_state(), dtype=float)
+        compiled.compile(mode, (x0, z0, first[0]))
+        compiled.compile_s += time.perf_counter() - started
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = ((system, controller, safety_filter), compiled)
@@ -410,7 +428,8 @@ class _Run:
         """
         L = X.shape[0]
         out = OUT
-        trusted, reason, use_qp, residual = self._verify(X, out, W)
+        code, use_qp, residual = self._verdicts(out)
+        trusted = code == Verdict.TRUSTED
         bad = np.flatnonzero(~trusted)
         j = int(bad[0]) if bad.size else L
         if j:
@@ -421,10 +440,10 @@ class _Run:
         if j == L:
             return True
         if python_now:
-            self.python_reasons[reason[j]] += 1
+            self.python_reasons[REASONS[Verdict(int(code[j]))]] += 1
             self._python_step()
         else:
-            self.pending = str(reason[j])
+            self.pending = REASONS[Verdict(int(code[j]))]
         return False
 
     def _params_mapping(self) -> Any:
@@ -434,41 +453,14 @@ class _Run:
         p = self.params[self.k]
         return {b.name: p[b.start : b.start + b.size] for b in self.filter.step.params}
 
-    def _qp_blocks(self, out: np.ndarray) -> dict[str, np.ndarray]:
-        layout, step = self.compiled.layout, self.compiled.step
-        L, nz, k = out.shape[0], step.nz, step.k
-        blower, bupper = layout.take("blower", out), layout.take("bupper", out)
-        return {
-            "H": np.broadcast_to(step.hessian, (L, nz, nz)),
-            "f": layout.take("f", out),
-            "A": layout.take("At", out).reshape(L, k, nz),
-            "c": blower[:, nz:],
-            "zlo": blower[:, :nz],
-            "zhi": bupper[:, :nz],
-        }
-
-    def _verify(self, X: np.ndarray, out: np.ndarray, W: np.ndarray):
+    def _verdicts(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(verdict code, use_qp, residual) per step of a chunk's output rows."""
         layout = self.compiled.layout
-        u, u_nom = layout.take("u", out), layout.take("u_nom", out)
-        finite = np.isfinite(X).all(axis=1) & np.isfinite(u).all(axis=1)
-        finite &= np.isfinite(u_nom).all(axis=1)
-        L = out.shape[0]
-        reason = np.full(L, "non_finite", dtype=object)
+        code = layout.take("verdict", out)[:, 0]
         if self.compiled.step is None:
-            return finite, reason, np.zeros(L, dtype=bool), np.full(L, np.nan)
-        qp = self._qp_blocks(out)
-        z = layout.take("z", out)
-        lam_a, lam_x = layout.take("lam_a", out), layout.take("lam_x", out)
+            return code, np.zeros(len(code), dtype=bool), np.full(len(code), np.nan)
         use_qp = layout.take("use_qp", out)[:, 0] > 0.5
-        qp_finite = layout.take("flags", out)[:, 1] > 0.5
-        residual = chunk_residuals(qp["A"], qp["c"], z, qp["zlo"], qp["zhi"])
-        verified = (residual <= PRIMAL_TOL) & chunk_kkt_ok(
-            qp["H"], qp["f"], qp["A"], qp["c"], z, lam_a, lam_x, qp["zlo"], qp["zhi"]
-        )
-        reason[finite & ~qp_finite] = "non_finite_qp"
-        reason[finite & qp_finite & use_qp & ~verified] = "unverified_qp"
-        trusted = finite & qp_finite & (~use_qp | verified)
-        return trusted, reason, use_qp, residual
+        return code, use_qp, layout.take("residual", out)[:, 0]
 
     def _record_compiled(
         self, X: np.ndarray, out: np.ndarray, use_qp: np.ndarray, residual: np.ndarray

@@ -1,11 +1,7 @@
-"""Checks of a compiled chunk's QP answers, and the per-step info table of a rollout.
+"""The per-step info table of a compiled rollout, filled by chunks and by single steps.
 
-Inside the compiled loop no solver flag is available, so every step's answer is verified
-afterwards in NumPy from the row data the step Function also returns: the point must pass
-:func:`hocbf.qp.residual`'s measure (worst scaled violation <= PRIMAL_TOL) and the KKT
-conditions of ``min 1/2 |u|^2 - u_nom.u  s.t.  A u >= c, lower <= u <= upper`` must hold
-with CasADi's multipliers (stationarity, dual signs, complementarity). Together they
-certify the unique optimum, independently of what the solver claimed.
+The steps' verification is no longer done here: each compiled step computes its verdict
+from the QP data (:mod:`hocbf.qp.measure`, read by :mod:`hocbf.sim.rollout`).
 """
 
 from __future__ import annotations
@@ -14,67 +10,6 @@ import enum
 from typing import Any
 
 import numpy as np
-
-from hocbf.qp import PRIMAL_TOL
-from hocbf.qp.problem import ROW_NORM_FLOOR
-
-# Stationarity of the identity-Hessian QP, relative to the size of its terms; DAQP's
-# active-set answers meet it to ~1e-15, the tolerance only absorbs round-off.
-KKT_TOL = 1e-9
-
-
-def chunk_residuals(
-    A: np.ndarray, c: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> np.ndarray:
-    """(L,) worst scaled violation of u (L, q) per step, as :func:`hocbf.qp.residual`.
-
-    A (L, k, q), c (L, k) (rows at -inf are switched off), lower/upper (L, q).
-    """
-    with np.errstate(invalid="ignore"):
-        box = np.maximum(lower - u, u - upper).max(axis=1, initial=-np.inf)
-        worst = np.maximum(0.0, box)
-        if A.shape[1]:
-            scale = np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=2))
-            gap = (c - np.einsum("lkq,lq->lk", A, u)) / scale
-            worst = np.maximum(worst, gap.max(axis=1))
-    return np.where(np.isfinite(u).all(axis=1), worst, np.inf)
-
-
-def chunk_kkt_ok(
-    H: np.ndarray,
-    f: np.ndarray,
-    A: np.ndarray,
-    c: np.ndarray,
-    z: np.ndarray,
-    lam_a: np.ndarray,
-    lam_x: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-) -> np.ndarray:
-    """(L,) True where (z, lam) satisfy the KKT conditions (CasADi's sign convention) of
-    ``min 1/2 z'Hz + f'z  s.t.  A z >= c, lower <= z <= upper``.
-
-    CasADi: H z + f + A' lam_a + lam_x = 0, lam_a <= 0 for rows ``A z >= c``,
-    lam_x < 0 at an active lower bound and > 0 at an active upper bound.
-    H (L, nz, nz), f (L, nz), A (L, k, nz), c (L, k), z (L, nz).
-    """
-    Hz = np.einsum("lij,lj->li", H, z)
-    row_force = np.einsum("lkq,lk->lq", A, lam_a)
-    size = np.maximum.reduce(
-        [np.ones(len(z)), np.abs(f).max(1), np.abs(Hz).max(1), np.abs(row_force).max(1),
-         np.abs(lam_x).max(1)]
-    )  # fmt: skip
-    stationary = np.abs(Hz + f + row_force + lam_x).max(axis=1) <= KKT_TOL * size
-    dual_tol = KKT_TOL * size[:, None]
-    with np.errstate(invalid="ignore"):
-        ok = stationary & (lam_a <= dual_tol).all(axis=1)
-        if A.shape[1]:
-            scale = np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=2))
-            slack = (np.einsum("lkq,lq->lk", A, z) - c) / scale
-            ok &= ((lam_a >= -dual_tol) | (slack <= PRIMAL_TOL)).all(axis=1)
-        ok &= ((lam_x >= -dual_tol) | (z - lower <= PRIMAL_TOL)).all(axis=1)
-        ok &= ((lam_x <= dual_tol) | (upper - z <= PRIMAL_TOL)).all(axis=1)
-    return ok & np.isfinite(lam_a).all(axis=1) & np.isfinite(lam_x).all(axis=1)
 
 
 class InfoTable:

@@ -1,0 +1,144 @@
+"""The violation measure and the KKT check of hocbf.qp, stated once with CasADi.
+
+:mod:`hocbf.qp.verify` defines the measure in NumPy for any QP (rows scaled by
+``s_i = max(||a_i||_inf, ROW_NORM_FLOOR)``). Compiled code states the rows at unit
+inf-norm already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
+:class:`hocbf.qp.fast.PreparedQP`), so there the measure needs no further scaling. This
+module is its one symbolic form, used by the fast single step (:mod:`hocbf.qp.fast`) and
+inside the compiled rollout's step (:mod:`hocbf.sim.compiled_step`), where it and the KKT
+check give one verdict per step from the QP data -- independently of what the solver
+claimed.
+
+Layout (DAQP's): z (nz,), ``A`` (k, nz) given as ``At`` (nz, k), ``blower = [lower; c]``,
+``bupper = [upper; ...]`` (only the first nz entries are read). A row ``0 z >= -inf`` is
+switched off (vacuous, as :func:`hocbf.qp.problem.drop_vacuous_rows` leaves it out); a
+row with c = -inf and a non-zero a is non-finite data.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+
+from hocbf.qp.problem import ROW_NORM_FLOOR
+from hocbf.qp.verify import PRIMAL_TOL
+
+KKT_TOL = 1e-9
+"""Stationarity and dual-sign tolerance of :func:`kkt_holds`, relative to the size of the
+terms (``max(1, |f|, |H z|, |A' lam_a|, |lam_x|)``); DAQP's active-set answers meet it to
+~1e-15, the tolerance only absorbs round-off."""
+
+
+def finite(expr: Any) -> Any:
+    """1 where every entry of ``expr`` is finite, else 0 (NaN fails every comparison)."""
+    expr = ca.vec(expr)
+    if expr.numel() == 0:
+        return ca.DM(1.0) if isinstance(expr, ca.DM) else type(expr)(1.0)
+    return ca.mmin(ca.fabs(expr) < ca.inf)
+
+
+def unit_rows(A: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Rows of ``A`` (k, nz) and ``c`` (k,) divided by qp.verify's scale
+    ``max(||a_i||_inf, ROW_NORM_FLOOR)``."""
+    rows, rhs = [], []
+    for i in range(A.shape[0]):
+        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
+        rows.append(A[i, :] / scale)
+        rhs.append(c[i] / scale)
+    if not rows:
+        return ca.SX(0, A.shape[1]), ca.SX(0, 1)
+    return ca.vertcat(*rows), ca.vertcat(*rhs)
+
+
+def worst_violation(A: ca.SX, c: ca.SX, z: ca.SX, lower: Any = None, upper: Any = None) -> ca.SX:
+    """qp.verify's measure of ``z`` for rows at unit inf-norm: ``max(0, max_j box
+    violation, max_i c_i - a_i z)``. A (k, nz) SX, c (k,), z (nz,); lower/upper (nz,) or
+    None for no box (e.g. the plain rows of a softened QP).
+
+    The fmax chain drops NaN: pair it with :func:`data_ok` (as :func:`verdict_function`
+    does) wherever the data may be non-finite.
+    """
+    worst = ca.SX(0.0)
+    if lower is not None:
+        for j in range(z.numel()):
+            worst = ca.fmax(worst, ca.fmax(lower[j] - z[j], z[j] - upper[j]))
+    for i in range(A.shape[0]):
+        worst = ca.fmax(worst, c[i] - ca.dot(A[i, :].T, z))
+    return worst
+
+
+def data_ok(H: ca.SX, f: ca.SX, A: ca.SX, c: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
+    """1 when the QP data can be verified (qp.verify.data_fault finds nothing): H, f, A
+    finite; each c_i finite or -inf on a zero row (switched off); every box side an
+    interval with lower < +inf, upper > -inf and lower <= upper (a NaN bound fails)."""
+    ok = [finite(H), finite(f), finite(A)]
+    for i in range(A.shape[0]):
+        vacuous = ca.logic_and(c[i] == -ca.inf, ca.mmax(ca.fabs(A[i, :])) == 0)
+        ok.append(ca.logic_or(ca.fabs(c[i]) < ca.inf, vacuous))
+    for j in range(lower.numel()):
+        ok.append(ca.logic_and(lower[j] <= upper[j], lower[j] < ca.inf))
+        ok.append(upper[j] > -ca.inf)
+    return ca.mmin(ca.vertcat(*ok))
+
+
+def kkt_holds(
+    H: ca.SX,
+    f: ca.SX,
+    A: ca.SX,
+    c: ca.SX,
+    z: ca.SX,
+    lam_a: ca.SX,
+    lam_x: ca.SX,
+    lower: ca.SX,
+    upper: ca.SX,
+) -> ca.SX:
+    """1 where (z, lam) satisfy the KKT conditions of ``min 1/2 z'Hz + f'z  s.t.
+    A z >= c (rows at unit inf-norm), lower <= z <= upper``, in CasADi's (and DAQP's) sign
+    convention: ``H z + f + A' lam_a + lam_x = 0``, ``lam_a <= 0``, ``lam_a = 0`` unless
+    the row is active (slack ``a_i z - c_i <= PRIMAL_TOL``), ``lam_x < 0`` only at an
+    active lower bound, ``> 0`` only at an active upper bound; the multipliers finite.
+
+    With the residual this certifies the unique optimum (H positive definite)."""
+    Hz = ca.mtimes(H, z)
+    force = ca.mtimes(A.T, lam_a) if A.shape[0] else ca.SX.zeros(z.shape)
+    terms = [ca.SX(1.0)]
+    for v in (f, Hz, force, lam_x):
+        terms.append(ca.mmax(ca.fabs(v)))
+    size = ca.mmax(ca.vertcat(*terms))
+    tol = KKT_TOL * size
+    ok = [ca.mmax(ca.fabs(Hz + f + force + lam_x)) <= tol, finite(lam_a), finite(lam_x)]
+    for i in range(A.shape[0]):
+        slack = ca.dot(A[i, :].T, z) - c[i]
+        ok.append(lam_a[i] <= tol)
+        ok.append(ca.logic_or(lam_a[i] >= -tol, slack <= PRIMAL_TOL))
+    for j in range(z.numel()):
+        ok.append(ca.logic_or(lam_x[j] >= -tol, z[j] - lower[j] <= PRIMAL_TOL))
+        ok.append(ca.logic_or(lam_x[j] <= tol, upper[j] - z[j] <= PRIMAL_TOL))
+    return ca.mmin(ca.vertcat(*ok))
+
+
+def verdict_function(nz: int, k: int) -> ca.Function:
+    """(H (nz, nz), f (nz,), At (nz, k), blower (nz + k,), bupper (nz + k,), z, lam_a (k,),
+    lam_x (nz,)) -> (residual, verified).
+
+    residual: :func:`worst_violation` of z (inf when z or the data are not finite);
+    verified: 1 when the data pass :func:`data_ok`, z is finite, residual <= PRIMAL_TOL
+    and :func:`kkt_holds`; 0 otherwise.
+    """
+    H, f = ca.SX.sym("H", nz, nz), ca.SX.sym("f", nz)
+    At, z = ca.SX.sym("At", nz, k), ca.SX.sym("z", nz)
+    lo, hi = ca.SX.sym("blower", nz + k), ca.SX.sym("bupper", nz + k)
+    lam_a, lam_x = ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", nz)
+    A, c, lower, upper = At.T, lo[nz:], lo[:nz], hi[:nz]
+    usable = ca.logic_and(data_ok(H, f, A, c, lower, upper), finite(z))
+    residual = ca.if_else(usable, worst_violation(A, c, z, lower, upper), ca.inf)
+    kkt = kkt_holds(H, f, A, c, z, lam_a, lam_x, lower, upper)
+    verified = ca.logic_and(ca.logic_and(usable, residual <= PRIMAL_TOL), kkt)
+    return ca.Function(
+        "qp_verdict",
+        [H, f, At, lo, hi, z, lam_a, lam_x],
+        [residual, verified],
+        ["H", "f", "At", "blower", "bupper", "z", "lam_a", "lam_x"],
+        ["residual", "verified"],
+    )
