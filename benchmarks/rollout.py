@@ -84,7 +84,7 @@ def survey() -> None:
                 f"{name:24s} {method:26s} max|dx| {np.abs(fast.x - slow.x).max():.1e} "
                 f"statuses {'same' if same else 'DIFFER'} infeasible "
                 f"{fast.count(infeasible)}/{slow.count(infeasible)} python steps "
-                f"{meta['python_steps']} {reasons} vm reruns {meta['vm_reruns']} "
+                f"{meta['python_steps']} {reasons} "
                 f"us/step {per_step_us(fast):.1f} vs {per_step_us(slow):.1f}",
                 flush=True,
             )

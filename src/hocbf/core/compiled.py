@@ -37,6 +37,7 @@ import subprocess
 import tempfile
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -52,12 +53,28 @@ from hocbf.errors import CompileError
 FLAGS = ("-O2", "-ffp-contract=off", "-fno-semantic-interposition", "-fPIC", "-shared")
 # Symbol name inside every cached library; each library is loaded on its own, so one name
 # serves all (CasADi resolves it per library).
-_SYMBOL = "hocbf_fn"
+SYMBOL = "hocbf_fn"
 # What CasADi's code generator writes for a conic node solved by DAQP.
 _DAQP_INCLUDE = "#include <daqp/api.h>"
 
 
-__all__ = ["FLAGS", "CompileError", "CompileMode", "CompiledFunction", "compile_native"]
+__all__ = [
+    "FLAGS",
+    "SYMBOL",
+    "CompileError",
+    "CompileMode",
+    "CompiledFunction",
+    "NativeCode",
+    "compile_native",
+]
+
+
+@dataclass(frozen=True)
+class NativeCode:
+    """A compiled Function: ``function`` (its external) and the ``library`` file it is in."""
+
+    function: ca.Function
+    library: Path
 
 
 class CompileMode(enum.Enum):
@@ -112,7 +129,7 @@ class CompiledFunction:
         if mode is not CompileMode.VM:
             native = compile_native(function, mode)
             if native is not None:
-                impl, self.compiled = native, True
+                impl, self.compiled = native.function, True
         self._impl = impl  # the buffer refers to it: keep it alive
         self._buffer, self.evaluate = impl.buffer()
         for i, arr in enumerate(self.inputs):
@@ -168,7 +185,8 @@ def compile_native(
     check_at: Sequence[np.ndarray] | None = None,
     failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
     copy: int = 0,
-) -> ca.Function | None:
+    driver: str = "",
+) -> NativeCode | None:
     """``function`` compiled to C (cached) and checked against the VM, loaded as an external.
 
     Args:
@@ -185,17 +203,20 @@ def compile_native(
             must) and nothing else is compared. Without it a failing call is a mismatch.
         copy: > 0 builds a separate library file (the same code): each file, loaded on
             its own, has its own static memory, so copies may run concurrently.
+        driver: C source appended to the generated code (part of the cache key), e.g. a
+            loop calling the Function as ``hocbf_fn(arg, res, iw, w, 0)`` (its work sizes
+            from ``hocbf_fn_work``); load its entry points from ``library`` with ctypes.
 
     Returns:
-        The external Function, or None (``"auto"`` only).
+        The :class:`NativeCode`, or None (``"auto"`` only).
     """
     mode = CompileMode.parse(mode)
     compiler = find_compiler()
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
-        native = _load_or_build(function, compiler, copy)
-        _check_against_vm(function, native, check_at, failure_expected)
+        native = _load_or_build(function, compiler, copy, driver)
+        _check_against_vm(function, native.function, check_at, failure_expected)
     except (CompileError, OSError, RuntimeError, subprocess.SubprocessError) as err:
         if mode is CompileMode.JIT:
             raise CompileError(f"cannot compile {function.name()}: {err}") from err
@@ -276,25 +297,27 @@ def _trusted_folder() -> Path:
     return _private_dir()
 
 
-def library_path(function: ca.Function, compiler: str, copy: int = 0) -> tuple[Path, str]:
+def library_path(
+    function: ca.Function, compiler: str, copy: int = 0, driver: str = ""
+) -> tuple[Path, str]:
     """(path under :func:`cache_dir`, C source) of ``function``'s compiled library.
 
     The name holds the SHA-256 of the source, the compiler and every flag (with
     :func:`extra_flags`), and ``copy`` when > 0 (see :func:`compile_native`)."""
     symbols = function.sx_in() if function.is_a("SXFunction") else function.mx_in()
-    renamed = ca.Function(_SYMBOL, symbols, function.call(symbols))
-    generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
+    renamed = ca.Function(SYMBOL, symbols, function.call(symbols))
+    generator = ca.CodeGenerator(f"{SYMBOL}.c", {"with_header": False})
     generator.add(renamed)
-    source = generator.dump()
+    source = generator.dump() + driver
     cflags, lflags = extra_flags(source)
     key = "\0".join((source, compiler, *FLAGS, *cflags, *lflags))
     digest = hashlib.sha256(key.encode()).hexdigest()
     suffix = f"_copy{copy}" if copy else ""
-    return cache_dir() / f"{_SYMBOL}_{digest[:32]}{suffix}.so", source
+    return cache_dir() / f"{SYMBOL}_{digest[:32]}{suffix}.so", source
 
 
-def _load_or_build(function: ca.Function, compiler: str, copy: int = 0) -> ca.Function:
-    cached, source = library_path(function, compiler, copy)
+def _load_or_build(function: ca.Function, compiler: str, copy: int, driver: str) -> NativeCode:
+    cached, source = library_path(function, compiler, copy, driver)
     folder = _trusted_folder()
     library = folder / cached.name
     if os.path.lexists(library):
@@ -308,7 +331,7 @@ def _load_or_build(function: ca.Function, compiler: str, copy: int = 0) -> ca.Fu
             library = _private_dir() / cached.name
     if not library.exists():
         _build(source, compiler, library)
-    return ca.external(_SYMBOL, str(library))
+    return NativeCode(ca.external(SYMBOL, str(library)), library)
 
 
 def _build(source: str, compiler: str, library: Path) -> None:
@@ -316,7 +339,7 @@ def _build(source: str, compiler: str, library: Path) -> None:
     # Build in a private folder and rename into place: concurrent builders never see
     # a half-written library, and the last rename wins with identical content.
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-        c_file = Path(tmp) / f"{_SYMBOL}.c"
+        c_file = Path(tmp) / f"{SYMBOL}.c"
         c_file.write_text(source)
         out = Path(tmp) / library.name
         cflags, lflags = extra_flags(source)

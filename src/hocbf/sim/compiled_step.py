@@ -21,18 +21,20 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
 
 from hocbf.core.bounds import InputBounds
-from hocbf.core.compiled import CompileMode, compile_native
+from hocbf.core.compiled import CompileMode, NativeCode, compile_native
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
 from hocbf.qp.measure import finite, verdict_function
+from hocbf.sim.chunk_loop import LoopCall, loop_source
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
 
@@ -104,34 +106,42 @@ class CompiledStep:
     controller: CompilableController
     bounds: InputBounds | None
     check_at: tuple[np.ndarray, ...] | None = None
-    _copies: list[ca.Function] = field(default_factory=list)
+    _libraries: dict[int, Path] = field(default_factory=dict)
     _locks: dict[int, threading.Lock] = field(default_factory=dict)
-    _chunks: dict[tuple[int, int, int, bool, int], BufferedCall] = field(default_factory=dict)
+    _chunks: dict[tuple, BufferedCall | LoopCall] = field(default_factory=dict)
 
     def chunk(
         self, length: int, batch: int = 1, threads: int = 1, vm: bool = False, copy: int = 0
-    ) -> BufferedCall:
-        """``length`` steps chained by mapaccum, ``batch`` runs mapped (VM: over threads).
+    ) -> BufferedCall | LoopCall:
+        """``length`` steps of one run (compiled: the C loop of :mod:`hocbf.sim.chunk_loop`)
+        or, in the VM, chained by mapaccum with ``batch`` runs mapped over ``threads``.
 
         Called with x0 (batch, n), z0 (batch, nz), W (batch * length, p), it returns
         X (batch * length, n), Z and OUT likewise: row b * length + j is step j of run b
-        (the state after it, for X and Z). ``vm`` selects the virtual-machine step.
+        (the state after it, for X and Z). The C loop returns only the rows up to the
+        first untrusted step. ``vm`` selects the virtual-machine step.
 
         The compiled code is not thread-safe (its DAQP node keeps static memory:
-        concurrent calls of one library came back aborted or NaN, in a CasADi thread map
-        and from Python threads alike), so compiled batches are mapped serially and
-        concurrent callers each use their own ``copy``, a separate library file.
+        concurrent calls of one library came back aborted or NaN), so concurrent callers
+        each use their own ``copy``, a separate library file, and calls into one are
+        serialised by a lock.
         """
         vm = vm or not self.jit
+        if not vm and batch != 1:
+            raise ValueError("the compiled chunk runs one run at a time (batch=1)")
         key = (length, batch, threads, vm, 0 if vm else copy)
-        call = self._chunks.get(key)
+        call = self._chunks.get(key if vm else (copy,))
         if call is None:
-            step = self.vm_function if vm else self.jit_copy(copy)
-            fn = step.mapaccum("rollout_chunk", length, 2, {})
-            if batch > 1:
-                fn = fn.map(batch, "thread", threads) if vm else fn.map(batch, "serial")
             lock = self._locks.setdefault(-1 if vm else copy, threading.Lock())
-            call = self._chunks[key] = BufferedCall(fn, lock)
+            if vm:
+                fn = self.vm_function.mapaccum("rollout_chunk", length, 2, {})
+                if batch > 1:
+                    fn = fn.map(batch, "thread", threads)
+                call = self._chunks[key] = BufferedCall(fn, lock)
+            else:
+                fn = self.vm_function
+                sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
+                call = self._chunks[(copy,)] = LoopCall(self._library(copy), sizes, lock)
         return call
 
     def compile(self, mode: CompileMode, check_at: Sequence[np.ndarray]) -> None:
@@ -140,29 +150,31 @@ class CompiledStep:
         self.check_at = tuple(np.asarray(v, dtype=float).reshape(-1) for v in check_at)
         native = self._native(mode, 0)
         if native is not None:
-            self.function, self.jit = native, True
+            self.function, self.jit = native.function, True
+            self._libraries[0] = native.library
 
-    def _native(self, mode: CompileMode, copy: int) -> ca.Function | None:
-        verdict = self.layout.slices["verdict"]
+    def _native(self, mode: CompileMode, copy: int) -> NativeCode | None:
+        """The step and its chunk loop compiled (copy > 0: another library file)."""
+        fn, verdict = self.vm_function, self.layout.slices["verdict"].start
 
         def daqp_fails(want: list[np.ndarray]) -> bool:
             # C code aborts where DAQP fails; the VM's verdict at that point says so
-            return bool(want[2][verdict][0] == Verdict.UNVERIFIED_QP)
+            return bool(want[2][verdict] == Verdict.UNVERIFIED_QP)
 
+        sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
+        driver = loop_source(*sizes, verdict, int(Verdict.UNVERIFIED_QP))
         return compile_native(
-            self.vm_function, mode, check_at=self.check_at, failure_expected=daqp_fails, copy=copy
-        )
+            fn, mode, check_at=self.check_at, failure_expected=daqp_fails, copy=copy,
+            driver=driver,
+        )  # fmt: skip
 
-    def jit_copy(self, copy: int) -> ca.Function:
-        """Compiled step number ``copy`` (0 is ``function``; others are built on first use,
-        each its own library file)."""
-        if copy == 0 or not self.jit:
-            return self.function
-        while len(self._copies) < copy:
-            native = self._native(CompileMode.JIT, len(self._copies) + 1)
+    def _library(self, copy: int) -> Path:
+        """The library file of compiled copy ``copy`` (built on first use)."""
+        if copy not in self._libraries:
+            native = self._native(CompileMode.JIT, copy)
             assert native is not None  # JIT raises instead
-            self._copies.append(native)
-        return self._copies[copy - 1]
+            self._libraries[copy] = native.library
+        return self._libraries[copy]
 
     def schedule(
         self, t: np.ndarray, p: np.ndarray | None = None, s: np.ndarray | None = None

@@ -137,12 +137,13 @@ def rollout_batch(
 ) -> list[Trajectory]:
     """:func:`rollout` from each row of ``x0s`` (B, n), the B runs in one CasADi call.
 
-    Runs advance together through a ``map`` of the chunk Function: in the VM a CasADi
-    thread map over ``threads`` threads; JIT-compiled, the runs are split into ``threads``
-    groups, each run serially by its own compiled copy in its own Python thread (the JIT
-    code is not thread-safe, see docs/rollout.md; each extra copy costs one more build).
-    A run whose chunk holds a step that needs the Python path leaves the batch there and
-    is finished on its own, as :func:`rollout` would continue it. Returns one Trajectory
+    Compiled, the runs are split into ``threads`` groups, each group run by run in its
+    own Python thread with its own compiled copy (the compiled code is not thread-safe,
+    see docs/rollout.md; each extra copy is one more library, built once and cached). In
+    the VM the runs advance together through a CasADi thread map of the chunk Function
+    over ``threads`` threads; a run whose chunk holds a step that needs the Python path
+    leaves the batch there and is finished on its own, as :func:`rollout` would continue
+    it. Returns one Trajectory
     per row, equal to ``rollout`` from that row; ``metadata["wall_s"]`` is the batch's
     wall time divided by B.
     """
@@ -165,23 +166,27 @@ def rollout_batch(
         for _, _, x in checked
     ]
     wall = time.perf_counter()
-    if compiled.jit and threads > 1 and len(runs) > 1:
-        # one Python thread per group, each with its own compiled copy (the JIT code is
-        # not thread-safe); CasADi releases the GIL while it evaluates
+    if compiled.jit:
+        # compiled: each run is its own C loop; one Python thread per group of runs, each
+        # group with its own compiled copy (the code is not thread-safe); ctypes releases
+        # the GIL while the loop runs
         n_groups = min(int(threads), len(runs))
         groups = [runs[g::n_groups] for g in range(n_groups)]
         workers = [
-            threading.Thread(target=_batch_loop, args=(group, n_steps, 1, copy))
+            threading.Thread(target=_finish_group, args=(group, copy))
             for copy, group in enumerate(groups)
         ]
         for worker in workers:
             worker.start()
         for worker in workers:
             worker.join()
+        for r in runs:
+            if r.error is not None:
+                raise r.error
     else:
         _batch_loop(runs, n_steps, int(threads), 0)
-    for r in runs:
-        r.finish(None)
+        for r in runs:
+            r.finish(None)
     wall = time.perf_counter() - wall
     return [
         r.trajectory(wall / len(runs), x0=x0, dt=dt, duration=duration)
@@ -189,12 +194,23 @@ def rollout_batch(
     ]
 
 
-def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None:
-    """Advance ``runs`` together by chunks while every chunk is clean for all of them.
+def _finish_group(runs: list[_Run], copy: int) -> None:
+    """Finish ``runs`` one after the other with compiled copy ``copy`` (a worker thread);
+    an error is kept on its run and raised by the caller, in run order."""
+    for r in runs:
+        r.copy = copy
+        try:
+            r.finish(None)
+        except Exception as err:  # noqa: BLE001 -- re-raised in the calling thread
+            r.error = err
+            return
 
-    Runs thread-safely: only the compiled copy ``copy`` and NumPy are used here. A run
-    whose chunk holds an untrusted step keeps the steps before it and leaves the batch;
-    if the JIT call fails, every run leaves. ``_Run.finish`` continues them afterwards.
+
+def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None:
+    """Advance ``runs`` together by VM chunks while every chunk is clean for all of them.
+
+    A run whose chunk holds an untrusted step keeps the steps before it and leaves the
+    batch; if the call fails, every run leaves. ``_Run.finish`` continues them afterwards.
     """
     in_batch = list(range(len(runs)))
     length = min(MAX_CHUNK, n_steps)
@@ -203,8 +219,7 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
         k = runs[in_batch[0]].k
         size = min(length, n_steps - k)
         W = runs[0].schedule[k : k + size]
-        # runs that left the batch get a batch member's state: their own (at another
-        # step) could make DAQP fail, which aborts the whole JIT call
+        # runs that left the batch get a batch member's state (theirs is at another step)
         stand_in = runs[in_batch[0]]
         members = [r if b in in_batch else stand_in for b, r in enumerate(runs)]
         inputs = (
@@ -372,18 +387,15 @@ class _Run:
             "after_python": 0,
         }
         self._rk4: ca.Function | None = None
-        self.vm_reruns = 0
+        self.copy = 0  # the compiled copy this run's thread uses (rollout_batch)
+        self.error: Exception | None = None
         self.pending: str | None = None  # reason of a step left for the Python path
 
     # -- compiled chunks -------------------------------------------------------------
-    def _evaluate(self, length: int, batch: int, threads: int, inputs: tuple) -> list[np.ndarray]:
-        """One chunk call; a failed JIT call (DAQP failure aborts C code) reruns in the VM."""
-        out, ok = self.compiled.chunk(length, batch, threads)(*inputs)
-        if not ok and self.compiled.jit:
-            # the VM always completes: a non-finite state there is a real one, and the
-            # checks send that step to the Python path, which reports it as simulate does
-            self.vm_reruns += 1
-            out, _ = self.compiled.chunk(length, batch, threads, vm=True)(*inputs)
+    def _evaluate(self, length: int, inputs: tuple) -> list[np.ndarray]:
+        """One chunk of this run: X, Z, OUT (compiled: up to the first untrusted step,
+        where a step whose C code aborted on a DAQP failure is reported unverified)."""
+        out, _ = self.compiled.chunk(length, copy=self.copy)(*inputs)
         return out
 
     def finish(self, progress: Callable[[int, int], None] | None) -> None:
@@ -397,7 +409,7 @@ class _Run:
             size = min(length, self.N - self.k)  # the last chunk ends at the horizon
             W = self.schedule[self.k : self.k + size]
             started = time.perf_counter()
-            X, Z, OUT = self._evaluate(size, 1, 1, (self.x, self.z, W))
+            X, Z, OUT = self._evaluate(size, (self.x, self.z, W))
             seconds = time.perf_counter() - started
             k = self.k
             if self.take_chunk(X, Z, OUT, W, seconds):
@@ -531,7 +543,6 @@ class _Run:
             "build_s": self.compiled.compile_s,
             "python_steps": int(sum(self.python_reasons.values())),
             "python_reasons": dict(self.python_reasons),
-            "vm_reruns": self.vm_reruns,
         }
         info = self.info.finish()
         info["solve_s"] = self.solve_s
