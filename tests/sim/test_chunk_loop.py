@@ -1,0 +1,33 @@
+"""The compiled chunk loop stops at the first step the rollout cannot trust."""
+
+import numpy as np
+import pytest
+
+from hocbf import QPStatus, simulate
+from hocbf.core.compiled import CompileMode, find_compiler
+from hocbf.scenarios.registry import get_scenario
+from hocbf.sim.compiled_step import Verdict, compile_step
+
+pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+
+
+def test_loop_stops_at_a_daqp_failure_and_reports_it_unverified_like_the_vm():
+    sc = get_scenario("stress_moving_start")  # infeasible QPs from about 0.2 s
+    flt, ctrl = sc.safety_filter("no_feasibility_constraint"), sc.controller()
+    slow = simulate(sc.arm.system, ctrl, flt, x0=sc.x0, dt=sc.dt, duration=0.3)
+    first = next(i for i, s in enumerate(slow.status) if s is not QPStatus.OPTIMAL)
+    assert slow.status[first] is QPStatus.INFEASIBLE
+    step = compile_step(sc.arm.system, ctrl, flt, sc.dt, CompileMode.VM)
+    W = step.schedule(np.arange(first + 20) * sc.dt, None, flt._settings.copy())
+    z0 = np.asarray(ctrl.initial_state(), dtype=float)
+    step.compile(CompileMode.JIT, (sc.x0, z0, W[0]))
+    assert step.jit
+    (X, _, OUT), _ = step.chunk(len(W))(sc.x0, z0, W)
+    (X_vm, _, OUT_vm), _ = step.chunk(len(W), vm=True)(sc.x0[None], z0[None], W)
+    verdict = step.layout.take("verdict", OUT)[:, 0]
+    verdict_vm = step.layout.take("verdict", OUT_vm)[:, 0]
+    assert len(X) == first + 1  # nothing computed beyond the untrusted step
+    assert verdict[-1] == verdict_vm[first] == Verdict.UNVERIFIED_QP
+    assert not verdict[:-1].any() and not verdict_vm[:first].any()
+    np.testing.assert_array_equal(X[:first], X_vm[:first])
+    np.testing.assert_allclose(X[:first], slow.x[1 : first + 1], atol=1e-12)
