@@ -494,7 +494,10 @@ class _Run:
         columns = step.diagnostics.decode_rows(layout.take("diag", out))
         columns.update(step.post_diagnostics.decode_rows(layout.take("post", out)))
         columns["qp_status"] = qp_status
-        columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
+        if use_qp.all():  # the usual chunk: one reason, broadcast (no array of strings)
+            columns["solver_reason"] = np.broadcast_to(np.array(COMPILED_REASON), (j,))
+        else:
+            columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
         columns["residual"] = np.where(use_qp, residual, np.nan)
         columns["fallback"] = np.zeros(j, dtype=bool)
         columns["worst_violation"] = np.zeros(j)

@@ -33,7 +33,9 @@ class InfoTable:
             elif isinstance(sample, str) or (
                 isinstance(sample, np.ndarray) and sample.dtype.kind in "UO"
             ):
-                kind, col = "str", np.full((self.n, *shape), "", dtype=object)
+                # a NumPy str column, widened when a longer value comes: a chunk's block
+                # is then one copy, with no Python str per row
+                kind, col = "str", np.full((self.n, *shape), "", dtype="<U1")
             elif isinstance(sample, (bool, np.bool_)) or (
                 isinstance(sample, np.ndarray) and sample.dtype == bool
             ):
@@ -48,6 +50,8 @@ class InfoTable:
         if not present.any():
             return
         col = self._column(key, values[int(np.argmax(present))])
+        if self._kind[key] == "str":
+            col, values = self._fit(key, values)
         if present.all():  # the usual case: a contiguous block, no index arrays
             col[start : start + len(present)] = values
             return
@@ -58,10 +62,21 @@ class InfoTable:
         for key, value in info.items():
             if value is None:
                 continue
-            self._column(key, value)[k] = value
+            col = self._column(key, value)
+            if self._kind[key] == "str":
+                col, value = self._fit(key, value)
+            col[k] = value
+
+    def _fit(self, key: str, values: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(the str column of ``key``, wide enough for ``values``; values as str array)."""
+        arr = np.asarray(values)
+        if arr.dtype.kind != "U":
+            arr = arr.astype(str)
+        col = self._cols[key]
+        if arr.dtype.itemsize > col.dtype.itemsize:
+            col = self._cols[key] = col.astype(arr.dtype)
+        return col, arr
 
     def finish(self) -> dict[str, np.ndarray]:
-        out = {}
-        for key, col in self._cols.items():
-            out[key] = col.astype(str) if self._kind[key] == "str" else col
-        return out
+        """key -> array of N rows (str columns as NumPy str arrays)."""
+        return dict(self._cols)
