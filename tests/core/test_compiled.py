@@ -84,3 +84,12 @@ def test_given_output_buffers_are_written_in_place():
     fn = CompiledFunction(FUNCTION, "vm", outputs=(out,))
     evaluate(fn, [0.0, 0.0, np.pi / 2], 3.0)
     np.testing.assert_allclose(out, [0.0, 0.0, 3.0], atol=1e-15)
+
+
+def test_compile_error_is_the_one_error_of_hocbf_errors():
+    import hocbf
+    from hocbf import errors
+
+    assert CompileError is errors.CompileError is hocbf.CompileError
+    assert issubclass(CompileError, errors.HocbfError) and issubclass(CompileError, RuntimeError)
+    assert issubclass(errors.NotCompilableError, TypeError)  # "no symbolic form" stays apart

@@ -15,19 +15,18 @@ from hocbf.filters.base import SafetyFilter, checked_barriers, nonnegative, posi
 from hocbf.filters.result import OnInfeasible
 from hocbf.filters.step import QPBuilder
 from hocbf.qp import PRIMAL_TOL
-from hocbf.qp.problem import ROW_NORM_FLOOR
+from hocbf.qp.measure import unit_rows, worst_violation
 
 DEFAULT_PENALTY = 1e8
 """Default slack penalty [u^2 / row^2]; see :class:`SlackHOCBFFilter`."""
 
 
 def worst_scaled_violation(rows: list[tuple[ca.SX, ca.SX]], u: ca.SX) -> ca.SX:
-    """max(0, max_i (c_i - a_i @ u) / max(||a_i||_inf, 1e-12)): the QP layer's measure."""
-    worst = ca.SX(0.0)
-    for a, c in rows:
-        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(a)))
-        worst = ca.fmax(worst, (c - ca.dot(a, u)) / scale)
-    return worst
+    """max(0, max_i c_i / s_i - (a_i / s_i) @ u), s_i = max(||a_i||_inf, 1e-12): the QP
+    layer's measure (:mod:`hocbf.qp.measure`) of u (q,) on the rows (a_i (1, q), c_i)."""
+    A = ca.vertcat(*(ca.reshape(a, 1, a.numel()) for a, _ in rows))
+    c = ca.vertcat(*(c for _, c in rows))
+    return worst_violation(*unit_rows(A, c), u)
 
 
 class SlackHOCBFFilter(SafetyFilter):
