@@ -2,12 +2,12 @@
 ``flt.solve`` (statuses identical; u to 1e-12 wherever the QP is solved)."""
 
 import numpy as np
-from conftest import arm_rows, needs_cc
+from export_standins import arm_rows, needs_cc
 
 import hocbf
 from hocbf.export import build, run_driver
 from hocbf.models import double_integrator
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 CODES = {"OPTIMAL": 0, "INFEASIBLE": 1, "NOT_ACTIVE": 2, "FAILED": 3, "OVERLAP": 4}
 

@@ -10,7 +10,7 @@ from hocbf.controllers import PID
 from hocbf.core.compiled import find_compiler
 from hocbf.filters.type2_filter import symbolic_activation
 from hocbf.models.double_integrator import disc_obstacle, double_integrator
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 
 STATE_TOL = 1e-8
 
