@@ -5,7 +5,7 @@ import pytest
 
 from hocbf import QPStatus, simulate
 from hocbf.core.compiled import CompileMode, find_compiler
-from hocbf.scenarios.registry import get_scenario
+from hocbf.paper.scenarios.registry import get_scenario
 from hocbf.sim.compiled_step import Verdict, compile_step
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")

@@ -5,8 +5,8 @@
 
 For each scenario (method "proposed", full horizon): the build time of the compiled step
 (JIT: code generation + gcc -O2; VM: graph construction), the median over repeats of the
-rollout's wall time per step (metadata["wall_s"] / N, which includes the per-chunk NumPy
-checks), one simulate run for reference, and rollout_batch's time per step and run over
+rollout's wall time per step (metadata["wall_s"] / N, reading the steps' verdicts
+included), one simulate run for reference, and rollout_batch's time per step and run over
 ``--batch`` perturbed initial states. Run on a quiet machine: numbers are medians.
 
 ``--survey`` runs every registered scenario and method over its full horizon with both
