@@ -30,12 +30,17 @@ terms (``max(1, |f|, |H z|, |A' lam_a|, |lam_x|)``); DAQP's active-set answers m
 ~1e-15, the tolerance only absorbs round-off."""
 
 
-def finite(expr: Any) -> Any:
-    """1 where every entry of ``expr`` is finite, else 0 (NaN fails every comparison)."""
-    expr = ca.vec(expr)
-    if expr.numel() == 0:
-        return ca.DM(1.0) if isinstance(expr, ca.DM) else type(expr)(1.0)
-    return ca.mmin(ca.fabs(expr) < ca.inf)
+def finite(*exprs: Any) -> Any:
+    """1 when the sum of every entry of ``exprs`` is finite (so is each entry), else 0.
+
+    One sum, one test (cheap in CasADi's VM): a NaN or an infinite entry makes it NaN or
+    infinite; an overflow of finite entries (|sum| > 1.8e308) also reads 0, which callers
+    treat as "not verified here": the step then goes to the general path, which decides.
+    """
+    parts = [ca.vec(e) for e in exprs if e.numel()]
+    if not parts:
+        return 1.0
+    return ca.fabs(ca.sum1(ca.vertcat(*parts))) < ca.inf
 
 
 def unit_rows(A: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -71,11 +76,14 @@ def worst_violation(A: ca.SX, c: ca.SX, z: ca.SX, lower: Any = None, upper: Any 
 def data_ok(H: ca.SX, f: ca.SX, A: ca.SX, c: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
     """1 when the QP data can be verified (qp.verify.data_fault finds nothing): H, f, A
     finite; each c_i finite or -inf on a zero row (switched off); every box side an
-    interval with lower < +inf, upper > -inf and lower <= upper (a NaN bound fails)."""
-    ok = [finite(H), finite(f), finite(A)]
-    for i in range(A.shape[0]):
-        vacuous = ca.logic_and(c[i] == -ca.inf, ca.mmax(ca.fabs(A[i, :])) == 0)
-        ok.append(ca.logic_or(ca.fabs(c[i]) < ca.inf, vacuous))
+    interval with lower < +inf, upper > -inf and lower <= upper (a NaN bound fails).
+    Finiteness is one sum (:func:`finite`)."""
+    # c_i = -inf counts as 0 on a zero row (switched off), as inf on any other
+    rhs = [
+        ca.if_else(c[i] == -ca.inf, ca.if_else(ca.sum1(ca.fabs(A[i, :].T)) == 0, 0, ca.inf), c[i])
+        for i in range(A.shape[0])
+    ]
+    ok = [finite(H, f, A, *rhs)]
     for j in range(lower.numel()):
         ok.append(ca.logic_and(lower[j] <= upper[j], lower[j] < ca.inf))
         ok.append(upper[j] > -ca.inf)
@@ -107,7 +115,7 @@ def kkt_holds(
         terms.append(ca.mmax(ca.fabs(v)))
     size = ca.mmax(ca.vertcat(*terms))
     tol = KKT_TOL * size
-    ok = [ca.mmax(ca.fabs(Hz + f + force + lam_x)) <= tol, finite(lam_a), finite(lam_x)]
+    ok = [ca.mmax(ca.fabs(Hz + f + force + lam_x)) <= tol, finite(lam_a, lam_x)]
     for i in range(A.shape[0]):
         slack = ca.dot(A[i, :].T, z) - c[i]
         ok.append(lam_a[i] <= tol)
@@ -118,15 +126,18 @@ def kkt_holds(
     return ca.mmin(ca.vertcat(*ok))
 
 
-def verdict_function(nz: int, k: int) -> ca.Function:
+def verdict_function(nz: int, k: int, hessian: Any = None) -> ca.Function:
     """(H (nz, nz), f (nz,), At (nz, k), blower (nz + k,), bupper (nz + k,), z, lam_a (k,),
-    lam_x (nz,)) -> (residual, verified).
+    lam_x (nz,)) -> (residual, verified); without the H input when ``hessian`` (a constant
+    (nz, nz) array, e.g. a filter's) is given: then its products fold into the graph (a
+    third of the instructions for an identity H, which counts in CasADi's VM).
 
     residual: :func:`worst_violation` of z (inf when z or the data are not finite);
     verified: 1 when the data pass :func:`data_ok`, z is finite, residual <= PRIMAL_TOL
     and :func:`kkt_holds`; 0 otherwise.
     """
-    H, f = ca.SX.sym("H", nz, nz), ca.SX.sym("f", nz)
+    H = ca.SX.sym("H", nz, nz) if hessian is None else ca.SX(ca.DM(hessian))
+    f = ca.SX.sym("f", nz)
     At, z = ca.SX.sym("At", nz, k), ca.SX.sym("z", nz)
     lo, hi = ca.SX.sym("blower", nz + k), ca.SX.sym("bupper", nz + k)
     lam_a, lam_x = ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", nz)
@@ -135,10 +146,8 @@ def verdict_function(nz: int, k: int) -> ca.Function:
     residual = ca.if_else(usable, worst_violation(A, c, z, lower, upper), ca.inf)
     kkt = kkt_holds(H, f, A, c, z, lam_a, lam_x, lower, upper)
     verified = ca.logic_and(ca.logic_and(usable, residual <= PRIMAL_TOL), kkt)
-    return ca.Function(
-        "qp_verdict",
-        [H, f, At, lo, hi, z, lam_a, lam_x],
-        [residual, verified],
-        ["H", "f", "At", "blower", "bupper", "z", "lam_a", "lam_x"],
-        ["residual", "verified"],
-    )
+    inputs = [f, At, lo, hi, z, lam_a, lam_x]
+    names = ["f", "At", "blower", "bupper", "z", "lam_a", "lam_x"]
+    if hessian is None:
+        inputs, names = [H, *inputs], ["H", *names]
+    return ca.Function("qp_verdict", inputs, [residual, verified], names, ["residual", "verified"])

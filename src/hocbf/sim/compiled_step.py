@@ -406,8 +406,8 @@ def _step_function(
                  ubx=bupper[:n_z])  # fmt: skip
     z_qp = sol["x"]
     # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
-    residual, verified = verdict_function(n_z, k)(
-        ca.DM(H), f, At, blower, bupper, z_qp, sol["lam_a"], sol["lam_x"]
+    residual, verified = verdict_function(n_z, k, H)(
+        f, At, blower, bupper, z_qp, sol["lam_a"], sol["lam_x"]
     )
     # A verified point is clipped into the box (removes round-off only), as the driver does.
     u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
