@@ -8,7 +8,7 @@ import warnings
 import casadi as ca
 import pytest
 
-from hocbf.core import compiled
+from hocbf.core import compile_cache, compiled
 from hocbf.core.compiled import CompiledFunction
 
 pytestmark = pytest.mark.skipif(compiled.find_compiler() is None, reason="no C compiler")
@@ -35,7 +35,7 @@ def plant(path, marker):
 def cache(tmp_path, monkeypatch):
     folder = tmp_path / "cache"
     monkeypatch.setenv("HOCBF_CACHE_DIR", str(folder))
-    monkeypatch.setattr(compiled, "_WARNED", set())
+    monkeypatch.setattr(compile_cache, "_WARNED", set())
     return folder
 
 

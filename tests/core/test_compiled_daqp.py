@@ -59,6 +59,4 @@ def test_an_abort_passes_the_check_only_where_the_vm_says_daqp_fails(cache):
     )
     assert native is not None
     with pytest.raises(CompileError, match="failed where the VM did not"):
-        compiled.compile_native(
-            fn, "jit", check_at=infeasible, failure_expected=lambda want: False
-        )
+        compiled.compile_native(fn, "jit", check_at=infeasible, failure_expected=lambda want: False)

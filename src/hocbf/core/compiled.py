@@ -17,22 +17,15 @@ compiled rollout's step) is built against the DAQP of the CasADi wheel: its head
 (``<casadi>/include``) and ``libdaqp`` (linked with an rpath). Those flags are part of
 the cache key.
 
-Loading a library runs its code (constructors run inside ``dlopen``, before any check),
-so the cache is trusted only when no one else can write it: the folder is created 0700;
-a folder or library not owned by this user, writable by group or others, or a symlink,
-is never loaded. Then a warning (once per folder) says so, and the library is built in
-a fresh private folder for this process instead (removed at exit).
+Where libraries are cached, and when the cache is trusted: :mod:`hocbf.core.compile_cache`.
 """
 
 from __future__ import annotations
 
-import atexit
 import enum
-import functools
 import hashlib
 import os
 import shutil
-import stat
 import subprocess
 import tempfile
 import warnings
@@ -43,6 +36,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hocbf.core.compile_cache import (
+    cache_dir,
+    private_dir,
+    trusted_folder,
+    unsafe_reason,
+    warn_once,
+)
 from hocbf.core.options import parse_option
 from hocbf.errors import CompileError
 
@@ -60,6 +60,8 @@ _DAQP_INCLUDE = "#include <daqp/api.h>"
 
 __all__ = [
     "FLAGS",
+    "cache_dir",
+    "unsafe_reason",
     "SYMBOL",
     "CompileError",
     "CompileMode",
@@ -169,15 +171,6 @@ def find_compiler() -> str | None:
     return None
 
 
-def cache_dir() -> Path:
-    """Folder of compiled libraries (created on demand, mode 0700; see :func:`unsafe_reason`)."""
-    explicit = os.environ.get("HOCBF_CACHE_DIR")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "hocbf"
-
-
 def compile_native(
     function: ca.Function,
     mode: CompileMode | str,
@@ -244,59 +237,6 @@ def extra_flags(source: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return (f"-I{root / 'include'}",), (f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}")
 
 
-def unsafe_reason(path: Path) -> str | None:
-    """Why ``path`` (a cache folder or library) must not be trusted; None if it may be.
-
-    Untrusted: a symlink, not owned by the current user, or writable by group or others
-    (any of them could plant code that ``dlopen`` runs). Where the platform has no user
-    ids (Windows) only the symlink test applies.
-    """
-    info = os.lstat(path)
-    if stat.S_ISLNK(info.st_mode):
-        return f"{path} is a symlink"
-    if hasattr(os, "getuid") and info.st_uid != os.getuid():
-        return f"{path} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
-    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"{path} is writable by group or others (mode {stat.S_IMODE(info.st_mode):o})"
-    return None
-
-
-_WARNED: set[str] = set()
-
-
-def _warn_once(key: str, message: str) -> None:
-    if key not in _WARNED:
-        _WARNED.add(key)
-        warnings.warn(message, RuntimeWarning, stacklevel=4)
-
-
-@functools.cache
-def _private_dir() -> Path:
-    """A fresh 0700 folder for this process's libraries when the cache is not trusted."""
-    path = Path(tempfile.mkdtemp(prefix="hocbf-private-"))
-    atexit.register(shutil.rmtree, path, ignore_errors=True)
-    return path
-
-
-def _trusted_folder() -> Path:
-    """The cache folder if it is (or can be made) private, else this process's own."""
-    folder = cache_dir()
-    try:
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        reason = unsafe_reason(folder)
-    except OSError as err:
-        reason = f"{folder} cannot be created ({err})"
-    if reason is None:
-        return folder
-    _warn_once(
-        str(folder),
-        f"not using the compiled-code cache: {reason}; building in a private folder for "
-        f"this process instead (make the cache folder yours with mode 0700, or set "
-        f"HOCBF_CACHE_DIR)",
-    )
-    return _private_dir()
-
-
 def library_path(
     function: ca.Function, compiler: str, copy: int = 0, driver: str = ""
 ) -> tuple[Path, str]:
@@ -318,17 +258,17 @@ def library_path(
 
 def _load_or_build(function: ca.Function, compiler: str, copy: int, driver: str) -> NativeCode:
     cached, source = library_path(function, compiler, copy, driver)
-    folder = _trusted_folder()
+    folder = trusted_folder()
     library = folder / cached.name
     if os.path.lexists(library):
         reason = unsafe_reason(library)
         if reason is not None:
-            _warn_once(
+            warn_once(
                 str(library),
                 f"not loading the cached library: {reason}; building a fresh one in a "
                 f"private folder for this process",
             )
-            library = _private_dir() / cached.name
+            library = private_dir() / cached.name
     if not library.exists():
         _build(source, compiler, library)
     return NativeCode(ca.external(SYMBOL, str(library)), library)
