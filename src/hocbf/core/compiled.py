@@ -179,6 +179,7 @@ def compile_native(
     failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
     copy: int = 0,
     driver: str = "",
+    extra: Sequence[ca.Function] = (),
 ) -> NativeCode | None:
     """``function`` compiled to C (cached) and checked against the VM, loaded as an external.
 
@@ -199,6 +200,8 @@ def compile_native(
         driver: C source appended to the generated code (part of the cache key), e.g. a
             loop calling the Function as ``hocbf_fn(arg, res, iw, w, 0)`` (its work sizes
             from ``hocbf_fn_work``); load its entry points from ``library`` with ctypes.
+        extra: more Functions generated into the same library under their own names
+            (for the driver to call; part of the cache key, not checked here).
 
     Returns:
         The :class:`NativeCode`, or None (``"auto"`` only).
@@ -208,7 +211,7 @@ def compile_native(
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
-        native = _load_or_build(function, compiler, copy, driver)
+        native = _load_or_build(function, compiler, copy, driver, tuple(extra))
         _check_against_vm(function, native.function, check_at, failure_expected)
     except (CompileError, OSError, RuntimeError, subprocess.SubprocessError) as err:
         if mode is CompileMode.JIT:
@@ -238,7 +241,11 @@ def extra_flags(source: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 
 def library_path(
-    function: ca.Function, compiler: str, copy: int = 0, driver: str = ""
+    function: ca.Function,
+    compiler: str,
+    copy: int = 0,
+    driver: str = "",
+    extra: tuple[ca.Function, ...] = (),
 ) -> tuple[Path, str]:
     """(path under :func:`cache_dir`, C source) of ``function``'s compiled library.
 
@@ -248,6 +255,8 @@ def library_path(
     renamed = ca.Function(SYMBOL, symbols, function.call(symbols))
     generator = ca.CodeGenerator(f"{SYMBOL}.c", {"with_header": False})
     generator.add(renamed)
+    for fn in extra:
+        generator.add(fn)
     source = generator.dump() + driver
     cflags, lflags = extra_flags(source)
     key = "\0".join((source, compiler, *FLAGS, *cflags, *lflags))
@@ -256,8 +265,10 @@ def library_path(
     return cache_dir() / f"{SYMBOL}_{digest[:32]}{suffix}.so", source
 
 
-def _load_or_build(function: ca.Function, compiler: str, copy: int, driver: str) -> NativeCode:
-    cached, source = library_path(function, compiler, copy, driver)
+def _load_or_build(
+    function: ca.Function, compiler: str, copy: int, driver: str, extra: tuple[ca.Function, ...]
+) -> NativeCode:
+    cached, source = library_path(function, compiler, copy, driver, extra)
     folder = trusted_folder()
     library = folder / cached.name
     if os.path.lexists(library):

@@ -4,8 +4,16 @@ CasADi's ``mapaccum`` over an external Function costs about 0.35 us per step on 
 the step itself (its virtual machine sets up each call); a C loop in the same library
 as the step (built by :mod:`hocbf.core.compiled`, so the same flags, cache and checks)
 calls the step directly. It also stops after the first step the rollout cannot trust,
-so no step beyond it is computed, and reports a step whose generated code aborted (DAQP
-failure) as an unverified one instead of losing the chunk.
+so no step beyond it is computed.
+
+With a filter the loop calls the step's two halves, ``hocbf_pre`` (controller and the
+filter's QP data) and ``hocbf_post`` (verdict, clip, diagnostics, RK4), and DAQP itself
+in between, on one workspace set up once per chunk: CasADi's ``conic`` node sets DAQP up
+and frees it at every call (allocations and timers, about a fifth of the step). Each
+solve is a cold start (working set and factor reset), as the conic's fresh setup is; the
+library's ``hocbf_fn`` (the step with the conic) is what the VM check compares, and the
+rollout checks the loop against the VM too. A step where DAQP does not report optimal is
+reported unverified (the conic's generated code would abort there).
 """
 
 from __future__ import annotations
@@ -58,10 +66,156 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
 """
 
 
+_QP_TEMPLATE = """
+#include <string.h>
+#include <daqp/utils.h> /* update_ldp */
+
+/* hocbf rollout chunk with a filter: per step hocbf_pre -> DAQP -> hocbf_post, the rows
+   as in the plain loop. One DAQP workspace per call, set up on a valid dummy problem
+   with a non-diagonal H (so that DAQP keeps a full factor), then per step: the real data,
+   a cold start and update_ldp. Returns the number of rows written. */
+CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* x0,
+    const casadi_real* z0, const casadi_real* W, casadi_real* X, casadi_real* Z,
+    casadi_real* OUT) {
+  /* lower case: DAQP's headers define NX and others as macros */
+  const long long n_x = %(nx)d, n_z = %(nz)d, n_w = %(nw)d, n_o = %(no)d;
+  const long long verdict = %(verdict)d, n_u = %(q)d, n_d = %(d)d;
+  const int nq = %(nq)d, k = %(k)d, m = %(nq)d + %(k)d;
+  static const double hessian[%(nq)d * %(nq)d] = {%(hessian)s};
+  casadi_int s_arg, s_res, s_iw, s_w, a2, r2, i2, w2;
+  long long j, i;
+  int flag, c;
+  double u_nom[%(q)d], hq[%(nq)d * %(nq)d], f[%(nq)d], At[%(nqk1)d], bl[%(nq)d + %(k)d];
+  double bu[%(nq)d + %(k)d], use_qp, u_pass[%(q)d], flags[2], diag[%(d1)d];
+  double H[%(nq)d * %(nq)d], A[%(nqk1)d], fs[%(nq)d], bls[%(nq)d + %(k)d];
+  double bus[%(nq)d + %(k)d], zq[%(nq)d], lam[%(nq)d + %(k)d], setup_time = 0.0;
+  int sense[%(nq)d + %(k)d];
+  DAQPProblem qp;
+  DAQPWorkspace work;
+  DAQPResult result;
+  DAQPSettings settings;
+  hocbf_pre_work(&s_arg, &s_res, &s_iw, &s_w);
+  hocbf_post_work(&a2, &r2, &i2, &w2);
+  s_arg = s_arg > a2 ? s_arg : a2;
+  s_res = s_res > r2 ? s_res : r2;
+  s_iw = s_iw > i2 ? s_iw : i2;
+  s_w = s_w > w2 ? s_w : w2;
+  memset(&qp, 0, sizeof qp);
+  memset(&work, 0, sizeof work);
+  memset(&result, 0, sizeof result);
+  for (c = 0; c < nq; ++c) { /* the dummy problem DAQP factors at setup */
+    for (i = 0; i < nq; ++i) H[c * nq + i] = c == i ? 2.0 : (i == c + 1 || c == i + 1);
+    bls[c] = -1.0;
+    bus[c] = 1.0;
+    fs[c] = 0.0;
+  }
+  for (c = 0; c < k; ++c) {
+    for (i = 0; i < nq; ++i) A[c * nq + i] = i == 0;
+    bls[nq + c] = -1.0;
+    bus[nq + c] = 1.0;
+  }
+  memset(sense, 0, sizeof sense);
+  qp.n = nq;
+  qp.m = m;
+  qp.ms = nq;
+  qp.H = H;
+  qp.f = fs;
+  qp.A = A;
+  qp.bupper = bus;
+  qp.blower = bls;
+  qp.sense = sense;
+  daqp_default_settings(&settings);
+  work.settings = &settings;
+  result.x = zq;
+  result.lam = lam;
+  if (setup_daqp(&qp, &work, &setup_time) < 0) { /* nothing computed: let Python do it */
+    for (i = 0; i < n_x; ++i) X[i] = NAN;
+    OUT[verdict] = %(unverified)d;
+    work.settings = 0;
+    return 1;
+  }
+  memcpy(H, hessian, sizeof H);
+  {
+    const casadi_real* arg[s_arg > 14 ? s_arg : 14];
+    casadi_real* res[s_res > 11 ? s_res : 11];
+    casadi_int iw[s_iw > 0 ? s_iw : 1];
+    casadi_real w[s_w > 0 ? s_w : 1];
+    for (j = 0; j < length; ++j) {
+      const casadi_real* x = j ? X + (j - 1) * n_x : x0;
+      arg[0] = x;
+      arg[1] = j ? Z + (j - 1) * n_z : z0;
+      arg[2] = W + j * n_w;
+      res[0] = u_nom; res[1] = Z + j * n_z; res[2] = hq; res[3] = f; res[4] = At;
+      res[5] = bl; res[6] = bu; res[7] = &use_qp; res[8] = u_pass; res[9] = flags;
+      res[10] = diag;
+      if (hocbf_pre(arg, res, iw, w, 0)) goto failed;
+      memcpy(fs, f, sizeof fs);
+      memcpy(A, At, sizeof A);
+      memcpy(bls, bl, sizeof bls);
+      memcpy(bus, bu, sizeof bus);
+      for (c = 0; c < k; ++c) { /* a switched-off zero row would be normalised by 0 */
+        int zero = bls[nq + c] == -INFINITY && bus[nq + c] == INFINITY;
+        for (i = 0; i < nq && zero; ++i) zero = A[c * nq + i] == 0.0;
+        if (zero) A[c * nq] = 1.0;
+      }
+      memset(sense, 0, sizeof sense);
+      reset_daqp_workspace(&work);
+      if (work.Rinv == 0 && work.RinvD != 0) { /* always start from the full factor */
+        work.Rinv = work.RinvD;
+        work.RinvD = 0;
+      }
+      flag = update_ldp(UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, &work);
+      if (flag < 0) goto failed;
+      daqp_solve(&result, &work);
+      if (result.exitflag != EXIT_OPTIMAL) goto failed;
+      arg[0] = x; arg[1] = W + j * n_w; arg[2] = u_nom; arg[3] = f; arg[4] = At;
+      arg[5] = bl; arg[6] = bu; arg[7] = &use_qp; arg[8] = u_pass; arg[9] = flags;
+      arg[10] = diag; arg[11] = zq; arg[12] = lam + nq; arg[13] = lam;
+      res[0] = X + j * n_x;
+      res[1] = OUT + j * n_o;
+      if (hocbf_post(arg, res, iw, w, 0)) goto failed;
+      if (OUT[j * n_o + verdict] != 0) { ++j; goto done; }
+    }
+  }
+  goto done;
+failed:
+  for (i = 0; i < n_x; ++i) X[j * n_x + i] = NAN;
+  OUT[j * n_o + verdict] = %(unverified)d;
+  ++j;
+done:
+  work.settings = 0; /* ours, not DAQP's to free */
+  free_daqp_workspace(&work);
+  free_daqp_ldp(&work);
+  (void)n_u; (void)n_d;
+  return j;
+}
+"""
+
+
 def loop_source(nx: int, nz: int, nw: int, no: int, verdict: int, unverified: int) -> str:
     """The C of ``hocbf_chunk`` for a step with these sizes (appended to its library)."""
     values = dict(nx=nx, nz=nz, nw=nw, no=no, verdict=verdict, unverified=unverified)
     return "\n#include <math.h>\n" + _TEMPLATE % dict(values, symbol=SYMBOL)
+
+
+def qp_loop_source(
+    sizes: tuple[int, int, int, int],
+    verdict: int,
+    unverified: int,
+    q: int,
+    hessian: np.ndarray,
+    k: int,
+    n_diag: int,
+) -> str:
+    """The C of ``hocbf_chunk`` calling ``hocbf_pre``, DAQP and ``hocbf_post`` (a filter's
+    step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics)."""
+    nq = hessian.shape[0]
+    values = dict(
+        nx=sizes[0], nz=sizes[1], nw=sizes[2], no=sizes[3], verdict=verdict,
+        unverified=unverified, q=q, d=n_diag, d1=max(1, n_diag), nq=nq, k=k,
+        nqk1=max(1, nq * k), hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
+    )  # fmt: skip
+    return "\n#include <math.h>\n" + _QP_TEMPLATE % values
 
 
 class LoopCall:

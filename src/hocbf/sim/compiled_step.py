@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import threading
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,13 +29,13 @@ import casadi as ca
 import numpy as np
 
 from hocbf.core.bounds import InputBounds
-from hocbf.core.compiled import CompileMode, NativeCode, compile_native
+from hocbf.core.compiled import CompileError, CompileMode, NativeCode, compile_native
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
 from hocbf.qp.measure import finite, verdict_function
-from hocbf.sim.chunk_loop import LoopCall, loop_source
+from hocbf.sim.chunk_loop import LoopCall, loop_source, qp_loop_source
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
 
@@ -106,6 +107,8 @@ class CompiledStep:
     controller: CompilableController
     bounds: InputBounds | None
     check_at: tuple[np.ndarray, ...] | None = None
+    pre: ca.Function | None = None
+    post: ca.Function | None = None
     _libraries: dict[int, Path] = field(default_factory=dict)
     _locks: dict[int, threading.Lock] = field(default_factory=dict)
     _chunks: dict[tuple, BufferedCall | LoopCall] = field(default_factory=dict)
@@ -149,9 +152,35 @@ class CompiledStep:
         (``"auto"``: stays in the VM, with a warning, when that fails)."""
         self.check_at = tuple(np.asarray(v, dtype=float).reshape(-1) for v in check_at)
         native = self._native(mode, 0)
-        if native is not None:
-            self.function, self.jit = native.function, True
-            self._libraries[0] = native.library
+        if native is None:
+            return
+        fn, jit, self.function, self.jit = self.function, self.jit, native.function, True
+        self._libraries[0] = native.library
+        try:
+            self._check_loop(0)
+        except CompileError as err:
+            self.function, self.jit = fn, jit
+            self._libraries.pop(0)
+            self._chunks.clear()
+            if mode is CompileMode.JIT:
+                raise
+            warnings.warn(f"rollout: evaluating in CasADi's virtual machine ({err})",
+                          RuntimeWarning, stacklevel=3)  # fmt: skip
+
+    def _check_loop(self, copy: int) -> None:
+        """The C loop's first step at ``check_at`` agrees with the VM's step, or both
+        report the QP unverified (the loop calls DAQP itself: the library's VM check
+        compared ``hocbf_fn``, the step with CasADi's conic)."""
+        x, z, w = self.check_at
+        (X, Z, OUT), _ = self.chunk(1, copy=copy)(x, z, w.reshape(1, -1))
+        want = [np.asarray(v, dtype=float).ravel() for v in self.vm_function(x, z, w)]
+        column = self.layout.slices["verdict"].start
+        if OUT[0, column] == want[2][column] == Verdict.UNVERIFIED_QP:
+            return
+        for name, got, ref in (("state", X[0], want[0]), ("controller state", Z[0], want[1]),
+                               ("outputs", OUT[0], want[2])):  # fmt: skip
+            if not np.allclose(got, ref, rtol=1e-9, atol=1e-12, equal_nan=True):
+                raise CompileError(f"the compiled chunk loop's {name} differs from the VM's")
 
     def _native(self, mode: CompileMode, copy: int) -> NativeCode | None:
         """The step and its chunk loop compiled (copy > 0: another library file)."""
@@ -162,18 +191,26 @@ class CompiledStep:
             return bool(want[2][verdict] == Verdict.UNVERIFIED_QP)
 
         sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
-        driver = loop_source(*sizes, verdict, int(Verdict.UNVERIFIED_QP))
+        unverified = int(Verdict.UNVERIFIED_QP)
+        if self.step is None or self.pre is None or self.post is None:
+            driver, extra = loop_source(*sizes, verdict, unverified), ()
+        else:
+            step = self.step
+            q, n_diag = self.pre.nnz_out(0), self.pre.nnz_out(10)
+            driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag)
+            extra = (self.pre, self.post)
         return compile_native(
             fn, mode, check_at=self.check_at, failure_expected=daqp_fails, copy=copy,
-            driver=driver,
+            driver=driver, extra=extra,
         )  # fmt: skip
 
     def _library(self, copy: int) -> Path:
-        """The library file of compiled copy ``copy`` (built on first use)."""
+        """The library file of compiled copy ``copy`` (built and checked on first use)."""
         if copy not in self._libraries:
             native = self._native(CompileMode.JIT, copy)
             assert native is not None  # JIT raises instead
             self._libraries[copy] = native.library
+            self._check_loop(copy)
         return self._libraries[copy]
 
     def schedule(
@@ -331,7 +368,11 @@ def compile_step(
             [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag],
         )
     args = (system, terms, step, n, nz, w_all.numel(), p_c, q, dt)
-    vm_function, layout = _step_function(*args)
+    vm_function, layout, post = _step_function(*args)
+    pre = None
+    if step is not None:  # the step's first half for the C loop, every output dense
+        symbols = terms.sx_in()
+        pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
     compiled = CompiledStep(
         function=vm_function,
         vm_function=vm_function,
@@ -342,6 +383,8 @@ def compile_step(
         compile_s=0.0,
         controller=controller,
         bounds=None if safety_filter is None else safety_filter.bounds,
+        pre=pre,
+        post=post,
     )
     if mode is not CompileMode.VM:
         if check_at is None:
@@ -370,8 +413,9 @@ def _step_function(
     p_c: int,
     q: int,
     dt: float,
-) -> tuple[ca.Function, Outputs]:
-    """The MX step: SX terms, the DAQP conic, the verdict, the clip and RK4."""
+) -> tuple[ca.Function, Outputs, ca.Function | None]:
+    """The MX step (SX terms, the DAQP conic, then :func:`_post_function`: the verdict,
+    the clip and RK4), its layout and its post Function (None unfiltered)."""
     x, z, w = ca.MX.sym("x", n), ca.MX.sym("z", nz), ca.MX.sym("w", p)
     rk4 = rk4_step_function(system)
     layout = Outputs()
@@ -384,13 +428,9 @@ def _step_function(
         )
         for name, expr in (("u", u), ("u_nom", u_nom), ("verdict", code)):
             layout.add(name, expr)
-        return _closed_loop(x, z, w, x_next, z_next, layout), layout
+        return _closed_loop(x, z, w, x_next, z_next, layout), layout, None
     u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
     n_z, k = step.nz, step.k
-    box = w[p_c : p_c + 4 * q]
-    lo, hi = box[:q], box[q : 2 * q]
-    t = w[p_c + 4 * q]
-    rest = w[p_c + 4 * q + 1 :]
     # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
     H = step.hessian
     diagonal = bool(np.all(np.diag(np.diag(H)) == H))
@@ -404,27 +444,53 @@ def _step_function(
     h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
     sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
                  ubx=bupper[:n_z])  # fmt: skip
-    z_qp = sol["x"]
+    post, layout = _post_function(system, step, n, p, p_c, q, dt)
+    qp = (u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag)
+    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"])
+    fn = ca.Function("closed_loop_step", [x, z, w], [ca.densify(v) for v in (x_next, z_next, out)])
+    return fn, layout, post
+
+
+def _post_function(
+    system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float
+) -> tuple[ca.Function, Outputs]:
+    """The step after the QP, in SX: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass,
+    flags, diag, z_qp, lam_a, lam_x) -> (x_next, out): the verdict, the clip, the post
+    diagnostics and RK4 (the VM graph calls it after the conic, the C loop after DAQP)."""
+    n_z, k = step.nz, step.k
+    x, w, u_nom = ca.SX.sym("x", n), ca.SX.sym("w", p), ca.SX.sym("u_nom", q)
+    f, At = ca.SX.sym("f", n_z), ca.SX.sym("At", n_z, k)
+    blower, bupper = ca.SX.sym("blower", n_z + k), ca.SX.sym("bupper", n_z + k)
+    use_qp, u_pass = ca.SX.sym("use_qp"), ca.SX.sym("u_pass", q)
+    flags, diag = ca.SX.sym("flags", 2), ca.SX.sym("diag", step.function.nnz_out(8))
+    z_qp, lam_a, lam_x = ca.SX.sym("z_qp", n_z), ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n_z)
+    box = w[p_c : p_c + 4 * q]
+    lo, hi = box[:q], box[q : 2 * q]
+    t = w[p_c + 4 * q]
+    rest = w[p_c + 4 * q + 1 :]
     # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
-    residual, verified = verdict_function(n_z, k, H)(
-        f, At, blower, bupper, z_qp, sol["lam_a"], sol["lam_x"]
+    residual, verified = verdict_function(n_z, k, step.hessian)(
+        f, At, blower, bupper, z_qp, lam_a, lam_x
     )
     # A verified point is clipped into the box (removes round-off only), as the driver does.
     u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
     z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
     post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
                               rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
-    x_next = rk4(x, u, dt)
+    x_next = rk4_step_function(system)(x, u, dt)
     unverified = ca.logic_and(use_qp, verified < 0.5)
     code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
     code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
     code = ca.if_else(finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code)
+    layout = Outputs()
     for name, expr in (
         ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp), ("flags", flags),
         ("residual", residual), ("diag", diag), ("post", post),
     ):  # fmt: skip
         layout.add(name, expr)
-    return _closed_loop(x, z, w, x_next, z_next, layout), layout
+    inputs = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp, lam_a, lam_x]
+    outputs = [ca.densify(x_next), ca.densify(layout.vector())]
+    return ca.Function("hocbf_post", inputs, outputs), layout
 
 
 def _closed_loop(x: ca.MX, z: ca.MX, w: ca.MX, x_next: ca.MX, z_next: ca.MX, layout: Outputs):
