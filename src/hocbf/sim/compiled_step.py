@@ -86,9 +86,10 @@ class CompiledStep:
     Attributes:
         function: (x (n,), z (nz,), w (p,)) -> (x_next, z_next, out); the compiled
             external when ``jit``. vm_function: the same graph in CasADi's virtual
-            machine. Generated C code aborts the whole call where DAQP reports failure
-            (``error_on_fail`` is not honoured there), so a chunk whose compiled call
-            fails is rerun in the VM.
+            machine. Compiled chunks run as the C loop of :mod:`hocbf.sim.chunk_loop`.
+        pre, post: the step's halves around the QP (None unfiltered), for the C loop:
+            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x)
+            -> (x_next, out).
         layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
             and with a filter use_qp, flags, residual, diag and post.
         step: the filter's :class:`FilterStep` (None unfiltered).
