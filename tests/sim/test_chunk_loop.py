@@ -31,3 +31,18 @@ def test_loop_stops_at_a_daqp_failure_and_reports_it_unverified_like_the_vm():
     assert not verdict[:-1].any() and not verdict_vm[:first].any()
     np.testing.assert_array_equal(X[:first], X_vm[:first])
     np.testing.assert_allclose(X[:first], slow.x[1 : first + 1], atol=1e-12)
+
+
+def test_batch_threads_share_one_library_and_take_turns_on_python_steps():
+    from hocbf import rollout, rollout_batch
+
+    sc = get_scenario("stress_moving_start")  # every run has certified-infeasible steps
+    flt, ctrl = sc.safety_filter("no_feasibility_constraint"), sc.controller()
+    x0s = sc.x0 * np.array([[1.0] * 6, [1, 1, 1, 1.05, 1.05, 1.05], [1, 1, 1, 1.02, 1, 1]])
+    kwargs = dict(dt=sc.dt, duration=0.5)
+    batch = rollout_batch(sc.arm.system, ctrl, flt, x0s, threads=3, **kwargs)
+    for x0, traj in zip(x0s, batch, strict=True):
+        single = rollout(sc.arm.system, ctrl, flt, x0=x0, **kwargs)
+        np.testing.assert_array_equal(traj.x, single.x)
+        assert list(traj.status) == list(single.status)
+        assert traj.metadata["rollout"]["python_steps"] > 0 and traj.metadata["rollout"]["jit"]

@@ -19,7 +19,6 @@ reported unverified (the conic's generated code would abort there).
 from __future__ import annotations
 
 import ctypes
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -221,16 +220,17 @@ def qp_loop_source(
 class LoopCall:
     """Call ``hocbf_chunk`` of ``library`` like a :class:`BufferedCall` of one run.
 
-    ``lock`` serialises calls into the library (its DAQP node keeps static memory);
-    ctypes releases the GIL during the call.
+    Thread-safe, with no lock: the loop keeps its state on the caller's stack and in a
+    DAQP workspace of its own, and ctypes releases the GIL during the call, so runs in
+    several Python threads proceed in parallel.
     """
 
-    def __init__(self, library: Path, sizes: tuple[int, int, int, int], lock: threading.Lock):
+    def __init__(self, library: Path, sizes: tuple[int, int, int, int]):
         self._lib = ctypes.CDLL(str(library))
         fn = self._lib.hocbf_chunk
         fn.restype = ctypes.c_longlong
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
-        self._fn, self._lock = fn, lock
+        self._fn = fn
         self.nx, self.nz, self.nw, self.no = sizes
 
     def __call__(
@@ -249,6 +249,5 @@ class LoopCall:
         X, Z = np.empty((length, self.nx)), np.empty((length, self.nz))
         OUT = np.empty((length, self.no))
         pointers = [a.ctypes.data for a in (x0, z0, W, X, Z, OUT)]
-        with self._lock:
-            rows = int(self._fn(length, *pointers))
+        rows = int(self._fn(length, *pointers))
         return [X[:rows], Z[:rows], OUT[:rows]], True

@@ -96,6 +96,7 @@ class CompiledStep:
         n_filter_inputs: the schedule columns after the controller's (box, rates, t, p, s).
         jit: whether ``function`` is compiled C. compile_s: build time [s].
         check_at: the point (x, z, w) at which compiled code is checked against the VM.
+        library: the compiled library (the step and its chunk loop), None in the VM.
     """
 
     function: ca.Function
@@ -110,12 +111,12 @@ class CompiledStep:
     check_at: tuple[np.ndarray, ...] | None = None
     pre: ca.Function | None = None
     post: ca.Function | None = None
-    _libraries: dict[int, Path] = field(default_factory=dict)
-    _locks: dict[int, threading.Lock] = field(default_factory=dict)
+    library: Path | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
     _chunks: dict[tuple, BufferedCall | LoopCall] = field(default_factory=dict)
 
     def chunk(
-        self, length: int, batch: int = 1, threads: int = 1, vm: bool = False, copy: int = 0
+        self, length: int, batch: int = 1, threads: int = 1, vm: bool = False
     ) -> BufferedCall | LoopCall:
         """``length`` steps of one run (compiled: the C loop of :mod:`hocbf.sim.chunk_loop`)
         or, in the VM, chained by mapaccum with ``batch`` runs mapped over ``threads``.
@@ -125,55 +126,53 @@ class CompiledStep:
         (the state after it, for X and Z). The C loop returns only the rows up to the
         first untrusted step. ``vm`` selects the virtual-machine step.
 
-        The compiled code is not thread-safe (its DAQP node keeps static memory:
-        concurrent calls of one library came back aborted or NaN), so concurrent callers
-        each use their own ``copy``, a separate library file, and calls into one are
-        serialised by a lock.
+        The C loop is thread-safe (its state lives on the caller's stack and in a DAQP
+        workspace of its own; the library's static memory belongs to ``hocbf_fn``'s conic
+        node, which only the VM check calls), so concurrent callers share one library.
         """
         vm = vm or not self.jit
         if not vm and batch != 1:
             raise ValueError("the compiled chunk runs one run at a time (batch=1)")
-        key = (length, batch, threads, vm, 0 if vm else copy)
-        call = self._chunks.get(key if vm else (copy,))
+        key = (length, batch, threads) if vm else ()
+        call = self._chunks.get(key)
         if call is None:
-            lock = self._locks.setdefault(-1 if vm else copy, threading.Lock())
             if vm:
                 fn = self.vm_function.mapaccum("rollout_chunk", length, 2, {})
                 if batch > 1:
                     fn = fn.map(batch, "thread", threads)
-                call = self._chunks[key] = BufferedCall(fn, lock)
+                call = self._chunks[key] = BufferedCall(fn, self._lock)
             else:
+                assert self.library is not None
                 fn = self.vm_function
                 sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
-                call = self._chunks[(copy,)] = LoopCall(self._library(copy), sizes, lock)
+                call = self._chunks[key] = LoopCall(self.library, sizes)
         return call
 
     def compile(self, mode: CompileMode, check_at: Sequence[np.ndarray]) -> None:
         """Use compiled C from now on, checked against the VM at ``check_at`` (x, z, w)
         (``"auto"``: stays in the VM, with a warning, when that fails)."""
         self.check_at = tuple(np.asarray(v, dtype=float).reshape(-1) for v in check_at)
-        native = self._native(mode, 0)
+        native = self._native(mode)
         if native is None:
             return
         fn, jit, self.function, self.jit = self.function, self.jit, native.function, True
-        self._libraries[0] = native.library
+        self.library = native.library
         try:
-            self._check_loop(0)
+            self._check_loop()
         except CompileError as err:
-            self.function, self.jit = fn, jit
-            self._libraries.pop(0)
+            self.function, self.jit, self.library = fn, jit, None
             self._chunks.clear()
             if mode is CompileMode.JIT:
                 raise
             warnings.warn(f"rollout: evaluating in CasADi's virtual machine ({err})",
                           RuntimeWarning, stacklevel=3)  # fmt: skip
 
-    def _check_loop(self, copy: int) -> None:
+    def _check_loop(self) -> None:
         """The C loop's first step at ``check_at`` agrees with the VM's step, or both
         report the QP unverified (the loop calls DAQP itself: the library's VM check
         compared ``hocbf_fn``, the step with CasADi's conic)."""
         x, z, w = self.check_at
-        (X, Z, OUT), _ = self.chunk(1, copy=copy)(x, z, w.reshape(1, -1))
+        (X, Z, OUT), _ = self.chunk(1)(x, z, w.reshape(1, -1))
         want = [np.asarray(v, dtype=float).ravel() for v in self.vm_function(x, z, w)]
         column = self.layout.slices["verdict"].start
         if OUT[0, column] == want[2][column] == Verdict.UNVERIFIED_QP:
@@ -183,8 +182,8 @@ class CompiledStep:
             if not np.allclose(got, ref, rtol=1e-9, atol=1e-12, equal_nan=True):
                 raise CompileError(f"the compiled chunk loop's {name} differs from the VM's")
 
-    def _native(self, mode: CompileMode, copy: int) -> NativeCode | None:
-        """The step and its chunk loop compiled (copy > 0: another library file)."""
+    def _native(self, mode: CompileMode) -> NativeCode | None:
+        """The step and its chunk loop compiled, the step checked against the VM."""
         fn, verdict = self.vm_function, self.layout.slices["verdict"].start
 
         def daqp_fails(want: list[np.ndarray]) -> bool:
@@ -201,18 +200,9 @@ class CompiledStep:
             driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag)
             extra = (self.pre, self.post)
         return compile_native(
-            fn, mode, check_at=self.check_at, failure_expected=daqp_fails, copy=copy,
-            driver=driver, extra=extra,
+            fn, mode, check_at=self.check_at, failure_expected=daqp_fails, driver=driver,
+            extra=extra,
         )  # fmt: skip
-
-    def _library(self, copy: int) -> Path:
-        """The library file of compiled copy ``copy`` (built and checked on first use)."""
-        if copy not in self._libraries:
-            native = self._native(CompileMode.JIT, copy)
-            assert native is not None  # JIT raises instead
-            self._libraries[copy] = native.library
-            self._check_loop(copy)
-        return self._libraries[copy]
 
     def schedule(
         self, t: np.ndarray, p: np.ndarray | None = None, s: np.ndarray | None = None

@@ -15,6 +15,7 @@ optimal decay) run compiled.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import threading
@@ -138,8 +139,8 @@ def rollout_batch(
     """:func:`rollout` from each row of ``x0s`` (B, n), the B runs in one CasADi call.
 
     Compiled, the runs are split into ``threads`` groups, each group run by run in its
-    own Python thread with its own compiled copy (the compiled code is not thread-safe,
-    see docs/rollout.md; each extra copy is one more library, built once and cached). In
+    own Python thread, all on the one compiled library (its chunk loop is thread-safe and
+    runs without the GIL, see docs/rollout.md). In
     the VM the runs advance together through a CasADi thread map of the chunk Function
     over ``threads`` threads; a run whose chunk holds a step that needs the Python path
     leaves the batch there and is finished on its own, as :func:`rollout` would continue
@@ -167,15 +168,15 @@ def rollout_batch(
     ]
     wall = time.perf_counter()
     if compiled.jit:
-        # compiled: each run is its own C loop; one Python thread per group of runs, each
-        # group with its own compiled copy (the code is not thread-safe); ctypes releases
-        # the GIL while the loop runs
+        # compiled: each run is its own C loop; one Python thread per group of runs (the
+        # loop is thread-safe and ctypes releases the GIL while it runs). Steps done in
+        # Python take turns: the filter's numeric driver serves one caller at a time.
+        python_lock = threading.Lock()
+        for r in runs:
+            r.python_lock = python_lock
         n_groups = min(int(threads), len(runs))
         groups = [runs[g::n_groups] for g in range(n_groups)]
-        workers = [
-            threading.Thread(target=_finish_group, args=(group, copy))
-            for copy, group in enumerate(groups)
-        ]
+        workers = [threading.Thread(target=_finish_group, args=(group,)) for group in groups]
         for worker in workers:
             worker.start()
         for worker in workers:
@@ -184,7 +185,7 @@ def rollout_batch(
             if r.error is not None:
                 raise r.error
     else:
-        _batch_loop(runs, n_steps, int(threads), 0)
+        _batch_loop(runs, n_steps, int(threads))
         for r in runs:
             r.finish(None)
     wall = time.perf_counter() - wall
@@ -194,11 +195,10 @@ def rollout_batch(
     ]
 
 
-def _finish_group(runs: list[_Run], copy: int) -> None:
-    """Finish ``runs`` one after the other with compiled copy ``copy`` (a worker thread);
-    an error is kept on its run and raised by the caller, in run order."""
+def _finish_group(runs: list[_Run]) -> None:
+    """Finish ``runs`` one after the other (a worker thread); an error is kept on its run
+    and raised by the caller, in run order."""
     for r in runs:
-        r.copy = copy
         try:
             r.finish(None)
         except Exception as err:  # noqa: BLE001 -- re-raised in the calling thread
@@ -206,7 +206,7 @@ def _finish_group(runs: list[_Run], copy: int) -> None:
             return
 
 
-def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None:
+def _batch_loop(runs: list[_Run], n_steps: int, threads: int) -> None:
     """Advance ``runs`` together by VM chunks while every chunk is clean for all of them.
 
     A run whose chunk holds an untrusted step keeps the steps before it and leaves the
@@ -228,7 +228,7 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
             np.tile(W, (len(runs), 1)),
         )
         started = time.perf_counter()
-        (X, Z, OUT), ok = compiled.chunk(size, len(runs), threads, copy=copy)(*inputs)
+        (X, Z, OUT), ok = compiled.chunk(size, len(runs), threads)(*inputs)
         if not ok:  # a failed call writes nothing: each run goes on alone (VM rerun there)
             return
         seconds = (time.perf_counter() - started) / len(in_batch)
@@ -387,15 +387,16 @@ class _Run:
             "after_python": 0,
         }
         self._rk4: ca.Function | None = None
-        self.copy = 0  # the compiled copy this run's thread uses (rollout_batch)
         self.error: Exception | None = None
+        # held around each step done in Python (rollout_batch's threads share the filter)
+        self.python_lock: Any = contextlib.nullcontext()
         self.pending: str | None = None  # reason of a step left for the Python path
 
     # -- compiled chunks -------------------------------------------------------------
     def _evaluate(self, length: int, inputs: tuple) -> list[np.ndarray]:
         """One chunk of this run: X, Z, OUT (compiled: up to the first untrusted step,
         where a step whose C code aborted on a DAQP failure is reported unverified)."""
-        out, _ = self.compiled.chunk(length, copy=self.copy)(*inputs)
+        out, _ = self.compiled.chunk(length)(*inputs)
         return out
 
     def finish(self, progress: Callable[[int, int], None] | None) -> None:
@@ -507,6 +508,10 @@ class _Run:
 
     # -- one step exactly as simulate ----------------------------------------------------
     def _python_step(self) -> None:
+        with self.python_lock:
+            self._python_step_unlocked()
+
+    def _python_step_unlocked(self) -> None:
         k, x, z, q = self.k, self.x, self.z, self.q
         t = float(self.t[k])
         ctrl = self.controller
