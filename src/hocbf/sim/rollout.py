@@ -15,7 +15,6 @@ optimal decay) run compiled.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import enum
 import threading
@@ -58,6 +57,9 @@ MAX_PYTHON_RUN = 64
 COMPILED_REASON = "compiled daqp (CasADi conic): point and KKT conditions verified"
 
 _CACHE: dict[tuple, tuple[Any, CompiledStep]] = {}
+# Steps done in Python take turns across threads (rollout_batch's groups, or rollouts
+# called from several threads): a filter's numeric driver serves one caller at a time.
+_PYTHON_STEPS = threading.Lock()
 _CACHE_SIZE = 8
 
 
@@ -169,11 +171,8 @@ def rollout_batch(
     wall = time.perf_counter()
     if compiled.jit:
         # compiled: each run is its own C loop; one Python thread per group of runs (the
-        # loop is thread-safe and ctypes releases the GIL while it runs). Steps done in
-        # Python take turns: the filter's numeric driver serves one caller at a time.
-        python_lock = threading.Lock()
-        for r in runs:
-            r.python_lock = python_lock
+        # loop is thread-safe and ctypes releases the GIL while it runs); steps done in
+        # Python take turns (_PYTHON_STEPS)
         n_groups = min(int(threads), len(runs))
         groups = [runs[g::n_groups] for g in range(n_groups)]
         workers = [threading.Thread(target=_finish_group, args=(group,)) for group in groups]
@@ -388,8 +387,6 @@ class _Run:
         }
         self._rk4: ca.Function | None = None
         self.error: Exception | None = None
-        # held around each step done in Python (rollout_batch's threads share the filter)
-        self.python_lock: Any = contextlib.nullcontext()
         self.pending: str | None = None  # reason of a step left for the Python path
 
     # -- compiled chunks -------------------------------------------------------------
@@ -508,7 +505,7 @@ class _Run:
 
     # -- one step exactly as simulate ----------------------------------------------------
     def _python_step(self) -> None:
-        with self.python_lock:
+        with _PYTHON_STEPS:
             self._python_step_unlocked()
 
     def _python_step_unlocked(self) -> None:
