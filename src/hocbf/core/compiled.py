@@ -7,47 +7,76 @@ Function's own cost, which the C compiler cuts by 5-15x against CasADi's virtual
 Compiled code is cached on disk (``$HOCBF_CACHE_DIR``, else ``$XDG_CACHE_HOME/hocbf``,
 else ``~/.cache/hocbf``), keyed by the SHA-256 of the generated C source, the compiler and
 its flags, so a study that builds the same filter thousands of times compiles it once.
-Every compiled Function is checked against the virtual machine at a random point before
-use; a mismatch or a failed compile falls back to the virtual machine with a warning.
+Every compiled Function is checked against the virtual machine before use (at a random
+point, or at one the caller knows to be meaningful: :func:`compile_native`); a mismatch or
+a failed compile falls back to the virtual machine with a warning (``compile="auto"``) or
+raises :class:`CompileError` (``compile="jit"``).
 
-Loading a library runs its code (constructors run inside ``dlopen``, before any check),
-so the cache is trusted only when no one else can write it: the folder is created 0700;
-a folder or library not owned by this user, writable by group or others, or a symlink,
-is never loaded. Then a warning (once per folder) says so, and the library is built in
-a fresh private folder for this process instead (removed at exit).
+Generated code that calls DAQP (a ``conic`` node with the "daqp" plugin, as in the
+compiled rollout's step) is built against the DAQP of the CasADi wheel: its headers
+(``<casadi>/include``) and ``libdaqp`` (linked with an rpath). Those flags are part of
+the cache key.
+
+Where libraries are cached, and when the cache is trusted: :mod:`hocbf.core.compile_cache`.
 """
 
 from __future__ import annotations
 
-import atexit
 import enum
-import functools
 import hashlib
 import os
 import shutil
-import stat
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from hocbf.core.compile_cache import (
+    cache_dir,
+    private_dir,
+    trusted_folder,
+    unsafe_reason,
+    warn_once,
+)
 from hocbf.core.options import parse_option
-from hocbf.errors import HocbfError
+from hocbf.errors import CompileError
 
 # No fused multiply-add contraction: the C code then repeats the VM's arithmetic exactly
-# (gcc contracts by default where the target has FMA, e.g. on arm64).
-FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+# (gcc contracts by default where the target has FMA, e.g. on arm64). No semantic
+# interposition: the generated helpers (fabs, fmin, copy, ...) are inlined instead of
+# called through the PLT (15% of the rollout's step; the arithmetic is unchanged).
+FLAGS = ("-O2", "-ffp-contract=off", "-fno-semantic-interposition", "-fPIC", "-shared")
 # Symbol name inside every cached library; each library is loaded on its own, so one name
 # serves all (CasADi resolves it per library).
-_SYMBOL = "hocbf_fn"
+SYMBOL = "hocbf_fn"
+# What CasADi's code generator writes for a conic node solved by DAQP.
+_DAQP_INCLUDE = "#include <daqp/api.h>"
 
 
-class CompileError(HocbfError, RuntimeError):
-    """``compile="jit"`` was asked for but no C compiler works here."""
+__all__ = [
+    "FLAGS",
+    "cache_dir",
+    "unsafe_reason",
+    "SYMBOL",
+    "CompileError",
+    "CompileMode",
+    "CompiledFunction",
+    "NativeCode",
+    "compile_native",
+]
+
+
+@dataclass(frozen=True)
+class NativeCode:
+    """A compiled Function: ``function`` (its external) and the ``library`` file it is in."""
+
+    function: ca.Function
+    library: Path
 
 
 class CompileMode(enum.Enum):
@@ -100,9 +129,9 @@ class CompiledFunction:
         self.compiled = False
         impl = function
         if mode is not CompileMode.VM:
-            native = _native(function, mode)
+            native = compile_native(function, mode)
             if native is not None:
-                impl, self.compiled = native, True
+                impl, self.compiled = native.function, True
         self._impl = impl  # the buffer refers to it: keep it alive
         self._buffer, self.evaluate = impl.buffer()
         for i, arr in enumerate(self.inputs):
@@ -142,23 +171,48 @@ def find_compiler() -> str | None:
     return None
 
 
-def cache_dir() -> Path:
-    """Folder of compiled libraries (created on demand, mode 0700; see :func:`unsafe_reason`)."""
-    explicit = os.environ.get("HOCBF_CACHE_DIR")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "hocbf"
+def compile_native(
+    function: ca.Function,
+    mode: CompileMode | str,
+    *,
+    check_at: Sequence[np.ndarray] | None = None,
+    failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
+    copy: int = 0,
+    driver: str = "",
+    extra: Sequence[ca.Function] = (),
+) -> NativeCode | None:
+    """``function`` compiled to C (cached) and checked against the VM, loaded as an external.
 
+    Args:
+        function: a dense CasADi Function.
+        mode: ``"auto"`` returns None (with a warning) when no compiler works or the check
+            fails; ``"jit"`` raises :class:`CompileError` then.
+        check_at: the inputs (one array per input) at which the compiled code must agree
+            with the VM (default: a seeded random point). Give a meaningful point where a
+            random one may make the code fail on purpose (a DAQP node aborts the C call
+            where DAQP reports failure).
+        failure_expected: given the VM's outputs at ``check_at``, True when the compiled
+            call is expected to fail there (e.g. the VM's own verdict says DAQP failed);
+            then a failing call passes the check (it failed exactly where the VM says it
+            must) and nothing else is compared. Without it a failing call is a mismatch.
+        copy: > 0 builds a separate library file (the same code): each file, loaded on
+            its own, has its own static memory, so copies may run concurrently.
+        driver: C source appended to the generated code (part of the cache key), e.g. a
+            loop calling the Function as ``hocbf_fn(arg, res, iw, w, 0)`` (its work sizes
+            from ``hocbf_fn_work``); load its entry points from ``library`` with ctypes.
+        extra: more Functions generated into the same library under their own names
+            (for the driver to call; part of the cache key, not checked here).
 
-def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
-    """The compiled, checked Function, or None (AUTO) / CompileError (JIT) when impossible."""
+    Returns:
+        The :class:`NativeCode`, or None (``"auto"`` only).
+    """
+    mode = CompileMode.parse(mode)
     compiler = find_compiler()
     try:
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
-        native = _load_or_build(function, compiler)
-        _check_against_vm(function, native)
+        native = _load_or_build(function, compiler, copy, driver, tuple(extra))
+        _check_against_vm(function, native.function, check_at, failure_expected)
     except (CompileError, OSError, RuntimeError, subprocess.SubprocessError) as err:
         if mode is CompileMode.JIT:
             raise CompileError(f"cannot compile {function.name()}: {err}") from err
@@ -171,99 +225,82 @@ def _native(function: ca.Function, mode: CompileMode) -> ca.Function | None:
     return native
 
 
-def unsafe_reason(path: Path) -> str | None:
-    """Why ``path`` (a cache folder or library) must not be trusted; None if it may be.
+def extra_flags(source: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(compile, link) flags that ``source`` needs beyond :data:`FLAGS`: the DAQP of the
+    CasADi wheel when the generated code calls DAQP, else none.
 
-    Untrusted: a symlink, not owned by the current user, or writable by group or others
-    (any of them could plant code that ``dlopen`` runs). Where the platform has no user
-    ids (Windows) only the symlink test applies.
+    Raises:
+        CompileError: the code calls DAQP but the wheel has no DAQP headers.
     """
-    info = os.lstat(path)
-    if stat.S_ISLNK(info.st_mode):
-        return f"{path} is a symlink"
-    if hasattr(os, "getuid") and info.st_uid != os.getuid():
-        return f"{path} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
-    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"{path} is writable by group or others (mode {stat.S_IMODE(info.st_mode):o})"
-    return None
+    if _DAQP_INCLUDE not in source:
+        return (), ()
+    root = Path(ca.__file__).parent
+    if not (root / "include" / "daqp" / "api.h").exists():
+        raise CompileError(f"the generated code calls DAQP, but {root / 'include'} has no DAQP")
+    return (f"-I{root / 'include'}",), (f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}")
 
 
-_WARNED: set[str] = set()
+def library_path(
+    function: ca.Function,
+    compiler: str,
+    copy: int = 0,
+    driver: str = "",
+    extra: tuple[ca.Function, ...] = (),
+) -> tuple[Path, str]:
+    """(path under :func:`cache_dir`, C source) of ``function``'s compiled library.
 
-
-def _warn_once(key: str, message: str) -> None:
-    if key not in _WARNED:
-        _WARNED.add(key)
-        warnings.warn(message, RuntimeWarning, stacklevel=4)
-
-
-@functools.cache
-def _private_dir() -> Path:
-    """A fresh 0700 folder for this process's libraries when the cache is not trusted."""
-    path = Path(tempfile.mkdtemp(prefix="hocbf-private-"))
-    atexit.register(shutil.rmtree, path, ignore_errors=True)
-    return path
-
-
-def _trusted_folder() -> Path:
-    """The cache folder if it is (or can be made) private, else this process's own."""
-    folder = cache_dir()
-    try:
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        reason = unsafe_reason(folder)
-    except OSError as err:
-        reason = f"{folder} cannot be created ({err})"
-    if reason is None:
-        return folder
-    _warn_once(
-        str(folder),
-        f"not using the compiled-code cache: {reason}; building in a private folder for "
-        f"this process instead (make the cache folder yours with mode 0700, or set "
-        f"HOCBF_CACHE_DIR)",
-    )
-    return _private_dir()
-
-
-def library_path(function: ca.Function, compiler: str) -> tuple[Path, str]:
-    """(path under :func:`cache_dir`, C source) of ``function``'s compiled library."""
-    key = (id(function), compiler)
+    The name holds the SHA-256 of the source, the compiler and every flag (with
+    :func:`extra_flags`), and ``copy`` when > 0 (see :func:`compile_native`). Both are
+    remembered per Function (see ``_SOURCES``)."""
+    key = (id(function), compiler, copy, driver, tuple(map(id, extra)))
     hit = _SOURCES.get(key)
-    if hit is None or hit[0] is not function:
-        renamed = ca.Function(_SYMBOL, function.sx_in(), function.call(function.sx_in()))
-        generator = ca.CodeGenerator(f"{_SYMBOL}.c", {"with_header": False})
+    # same length: the ids of extra are in the key
+    stale = hit is None or hit[0] is not function
+    if stale or any(a is not b for a, b in zip(hit[1], extra, strict=True)):
+        symbols = function.sx_in() if function.is_a("SXFunction") else function.mx_in()
+        renamed = ca.Function(SYMBOL, symbols, function.call(symbols))
+        generator = ca.CodeGenerator(f"{SYMBOL}.c", {"with_header": False})
         generator.add(renamed)
-        source = generator.dump()
-        digest = hashlib.sha256("\0".join((source, compiler, *FLAGS)).encode()).hexdigest()
+        for fn in extra:
+            generator.add(fn)
+        source = generator.dump() + driver
+        cflags, lflags = extra_flags(source)
+        digest = hashlib.sha256("\0".join((source, compiler, *FLAGS, *cflags, *lflags)).encode())
+        suffix = f"_copy{copy}" if copy else ""
         if len(_SOURCES) >= _SOURCES_SIZE:
             _SOURCES.pop(next(iter(_SOURCES)))
-        hit = _SOURCES[key] = (function, f"{_SYMBOL}_{digest[:32]}.so", source)
-    return cache_dir() / hit[1], hit[2]
+        name = f"{SYMBOL}_{digest.hexdigest()[:32]}{suffix}.so"
+        hit = _SOURCES[key] = (function, extra, name, source)
+    return cache_dir() / hit[2], hit[3]
 
 
-# (Function, compiler) -> (the Function, library file name, C source), per process: the
-# code generation and hash cost about 5 ms for the arm's QP (55), paid again by every
-# filter that shares one step Function (SafetyFilter.with_bounds, one per study rollout).
-# Only these are kept; every load still checks the file and compares with the VM.
-_SOURCES: dict[tuple[int, str], tuple[ca.Function, str, str]] = {}
+# (Function, compiler, copy, driver, extras) -> (the Function, the extras, library file
+# name, C source), per process: code generation and hashing cost about 5 ms for the arm's
+# QP (55), paid again by every filter that shares one step Function
+# (SafetyFilter.with_bounds, one per study rollout). The objects are held so that their
+# ids stay theirs; every load still checks the file and compares with the VM.
+_SOURCES: dict[tuple, tuple[ca.Function, tuple[ca.Function, ...], str, str]] = {}
 _SOURCES_SIZE = 32
 
 
-def _load_or_build(function: ca.Function, compiler: str) -> ca.Function:
-    cached, source = library_path(function, compiler)
-    folder = _trusted_folder()
+def _load_or_build(
+    function: ca.Function, compiler: str, copy: int, driver: str, extra: tuple[ca.Function, ...]
+) -> NativeCode:
+    cached, source = library_path(function, compiler, copy, driver, extra)
+    folder = trusted_folder()
     library = folder / cached.name
     if os.path.lexists(library):
         reason = unsafe_reason(library)
         if reason is not None:
-            _warn_once(
+            warn_once(
                 str(library),
                 f"not loading the cached library: {reason}; building a fresh one in a "
                 f"private folder for this process",
             )
-            library = _private_dir() / cached.name
+            library = private_dir() / cached.name
     if not library.exists():
         _build(source, compiler, library)
-    return ca.external(_SYMBOL, str(library))
+    return NativeCode(ca.external(SYMBOL, str(library)), library)
 
 
 def _build(source: str, compiler: str, library: Path) -> None:
@@ -271,11 +308,12 @@ def _build(source: str, compiler: str, library: Path) -> None:
     # Build in a private folder and rename into place: concurrent builders never see
     # a half-written library, and the last rename wins with identical content.
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-        c_file = Path(tmp) / f"{_SYMBOL}.c"
+        c_file = Path(tmp) / f"{SYMBOL}.c"
         c_file.write_text(source)
         out = Path(tmp) / library.name
+        cflags, lflags = extra_flags(source)
         run = subprocess.run(
-            [compiler, *FLAGS, str(c_file), "-o", str(out), "-lm"],
+            [compiler, *FLAGS, *cflags, str(c_file), "-o", str(out), *lflags, "-lm"],
             capture_output=True,
             text=True,
             timeout=600,
@@ -287,12 +325,25 @@ def _build(source: str, compiler: str, library: Path) -> None:
         os.replace(out, library)
 
 
-def _check_against_vm(function: ca.Function, native: ca.Function) -> None:
-    """Both evaluations agree at a random point, or CompileError (stale or foreign code)."""
-    rng = np.random.default_rng(12345)
-    args = [ca.DM(rng.standard_normal(function.nnz_in(i))) for i in range(function.n_in())]
+def _check_against_vm(
+    function: ca.Function,
+    native: ca.Function,
+    check_at: Sequence[np.ndarray] | None = None,
+    failure_expected: Callable[[list[np.ndarray]], bool] | None = None,
+) -> None:
+    """Both evaluations agree (see :func:`compile_native`), or CompileError (stale or
+    foreign code)."""
+    if check_at is None:
+        rng = np.random.default_rng(12345)
+        check_at = [rng.standard_normal(function.nnz_in(i)) for i in range(function.n_in())]
+    args = [ca.DM(np.asarray(v, dtype=float).reshape(-1)) for v in check_at]
     want = [np.asarray(v, dtype=float).ravel() for v in function.call(args)]
-    got = [np.asarray(v, dtype=float).ravel() for v in native.call(args)]
+    try:
+        got = [np.asarray(v, dtype=float).ravel() for v in native.call(args)]
+    except RuntimeError as err:
+        if failure_expected is not None and failure_expected(want):
+            return
+        raise CompileError(f"compiled code failed where the VM did not: {err}") from err
     if len(want) != len(got):
         raise CompileError("compiled code has a different number of outputs")
     for j, (w, g) in enumerate(zip(want, got, strict=True)):

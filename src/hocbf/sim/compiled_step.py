@@ -3,22 +3,24 @@
 The step maps (x_k, z_k, w_k) to (x_{k+1}, z_{k+1}, out_k): z is the controller's state,
 w_k the step's time-only inputs (the controller's schedule and the input box with its
 rates, evaluated numerically per step exactly as the Python path evaluates them), and
-out_k the data the rollout needs to verify the step afterwards (the QP rows, the solver's
-point and multipliers) plus the filter's diagnostics. The QP is solved by DAQP through
-CasADi's ``conic`` plugin. ``mapaccum`` chains the step over a chunk of the horizon.
+out_k the applied and nominal inputs, the filter's diagnostics and the step's verdict.
+The QP is solved by DAQP through CasADi's ``conic`` plugin; the verdict is computed in
+the step from the QP data (the residual of :mod:`hocbf.qp.measure` and the KKT
+conditions with the solver's multipliers), independently of what DAQP claimed, so the
+rollout only reads one code per step. ``mapaccum`` chains the step over a chunk.
 
-With a C compiler the step is JIT-compiled (CasADi's shell compiler, gcc -O2, DAQP linked
-from the CasADi wheel); otherwise CasADi's virtual machine evaluates it.
+With a C compiler the step goes through :mod:`hocbf.core.compiled` (its flags, its cache,
+its check against the VM, :class:`hocbf.CompileError`; DAQP linked from the CasADi wheel)
+and is loaded as an external; otherwise CasADi's virtual machine evaluates it.
 """
 
 from __future__ import annotations
 
-import atexit
-import os
-import shutil
-import tempfile
+import enum
 import threading
 import time
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -27,11 +29,13 @@ import casadi as ca
 import numpy as np
 
 from hocbf.core.bounds import InputBounds
-from hocbf.core.compiled import CompileMode
+from hocbf.core.compiled import CompileError, CompileMode, NativeCode, compile_native
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
+from hocbf.qp.measure import finite, verdict_function
+from hocbf.sim.chunk_loop import LoopCall, loop_source, qp_loop_source
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
 
@@ -58,42 +62,21 @@ class CompilableController(Protocol):
         ...
 
 
-def jit_options() -> dict[str, Any] | None:
-    """CasADi JIT options (gcc -O2, DAQP from the CasADi wheel), or None if unavailable.
+class Verdict(enum.IntEnum):
+    """The step's verdict (output ``verdict``); anything but TRUSTED goes to Python."""
 
-    Sources and libraries go to one temporary directory per process, removed at exit
-    (CasADi would write them to the working directory and keep them while loaded).
-    """
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    root = Path(ca.__file__).parent
-    if compiler is None or not (root / "include" / "daqp" / "api.h").exists():
-        return None
-    directory = _jit_directory()
-    return {
-        "jit": True,
-        "compiler": "shell",
-        "jit_cleanup": False,  # the directory is removed at exit instead
-        "jit_name": "hocbf_step",
-        "jit_options": {
-            "compiler": compiler,
-            "compiler_flags": ["-O2", f"-I{root / 'include'}"],
-            "linker_flags": [f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}"],
-            "directory": f"{directory}{os.sep}",
-            "cleanup": False,
-            "verbose": False,
-        },
-    }
+    TRUSTED = 0
+    NON_FINITE = 1  # the next state, u or u_nom is not finite
+    NON_FINITE_QP = 2  # the step's QP data are not finite (the driver names the entry)
+    UNVERIFIED_QP = 3  # the point fails the residual or the KKT check (infeasible, failed)
 
 
-_JIT_DIRECTORY: list[Path] = []
-
-
-def _jit_directory() -> Path:
-    if not _JIT_DIRECTORY:
-        path = Path(tempfile.mkdtemp(prefix="hocbf-jit-"))
-        atexit.register(shutil.rmtree, path, ignore_errors=True)
-        _JIT_DIRECTORY.append(path)
-    return _JIT_DIRECTORY[0]
+REASONS = {
+    Verdict.NON_FINITE: "non_finite",
+    Verdict.NON_FINITE_QP: "non_finite_qp",
+    Verdict.UNVERIFIED_QP: "unverified_qp",
+}
+"""The rollout's name (``metadata["rollout"]["python_reasons"]``) of each verdict."""
 
 
 @dataclass
@@ -101,15 +84,19 @@ class CompiledStep:
     """The step Function and what is needed to feed it and read its outputs.
 
     Attributes:
-        function: (x (n,), z (nz,), w (p,)) -> (x_next, z_next, out); JIT-compiled when
-            ``jit``. vm_function: the same graph in CasADi's virtual machine. Generated C
-            code aborts the whole call where DAQP reports failure (``error_on_fail`` is not
-            honoured there), so a chunk whose JIT call fails is rerun in the VM.
-        layout: names of the blocks of ``out`` (u, u_nom, and with a filter the step
-            Function's outputs, the solver's z, lam_a, lam_x and the post diagnostics).
+        function: (x (n,), z (nz,), w (p,)) -> (x_next, z_next, out); the compiled
+            external when ``jit``. vm_function: the same graph in CasADi's virtual
+            machine. Compiled chunks run as the C loop of :mod:`hocbf.sim.chunk_loop`.
+        pre, post: the step's halves around the QP (None unfiltered), for the C loop:
+            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x)
+            -> (x_next, out).
+        layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
+            and with a filter use_qp, flags, residual, diag and post.
         step: the filter's :class:`FilterStep` (None unfiltered).
         n_filter_inputs: the schedule columns after the controller's (box, rates, t, p, s).
         jit: whether ``function`` is compiled C. compile_s: build time [s].
+        check_at: the point (x, z, w) at which compiled code is checked against the VM.
+        library: the compiled library (the step and its chunk loop), None in the VM.
     """
 
     function: ca.Function
@@ -121,48 +108,101 @@ class CompiledStep:
     compile_s: float
     controller: CompilableController
     bounds: InputBounds | None
-    jit_opts: dict[str, Any] | None = None
-    _copies: list[ca.Function] = field(default_factory=list)
-    _locks: dict[int, threading.Lock] = field(default_factory=dict)
-    _chunks: dict[tuple[int, int, int, bool, int], BufferedCall] = field(default_factory=dict)
+    check_at: tuple[np.ndarray, ...] | None = None
+    pre: ca.Function | None = None
+    post: ca.Function | None = None
+    library: Path | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _chunks: dict[tuple, BufferedCall | LoopCall] = field(default_factory=dict)
 
     def chunk(
-        self, length: int, batch: int = 1, threads: int = 1, vm: bool = False, copy: int = 0
-    ) -> BufferedCall:
-        """``length`` steps chained by mapaccum, ``batch`` runs mapped (VM: over threads).
+        self, length: int, batch: int = 1, threads: int = 1, vm: bool = False
+    ) -> BufferedCall | LoopCall:
+        """``length`` steps of one run (compiled: the C loop of :mod:`hocbf.sim.chunk_loop`)
+        or, in the VM, chained by mapaccum with ``batch`` runs mapped over ``threads``.
 
         Called with x0 (batch, n), z0 (batch, nz), W (batch * length, p), it returns
         X (batch * length, n), Z and OUT likewise: row b * length + j is step j of run b
-        (the state after it, for X and Z). ``vm`` selects the virtual-machine step.
+        (the state after it, for X and Z). The C loop returns only the rows up to the
+        first untrusted step. ``vm`` selects the virtual-machine step.
 
-        The JIT code is not thread-safe (concurrent calls of one compiled step came back
-        aborted or NaN, in a CasADi thread map and from Python threads alike), so JIT
-        batches are mapped serially and concurrent callers each use their own ``copy``,
-        a separately compiled library.
+        The C loop is thread-safe (its state lives on the caller's stack and in a DAQP
+        workspace of its own; the library's static memory belongs to ``hocbf_fn``'s conic
+        node, which only the VM check calls), so concurrent callers share one library.
         """
         vm = vm or not self.jit
-        key = (length, batch, threads, vm, 0 if vm else copy)
+        if not vm and batch != 1:
+            raise ValueError("the compiled chunk runs one run at a time (batch=1)")
+        key = (length, batch, threads) if vm else ()
         call = self._chunks.get(key)
         if call is None:
-            step = self.vm_function if vm else self.jit_copy(copy)
-            fn = step.mapaccum("rollout_chunk", length, 2, {})
-            if batch > 1:
-                fn = fn.map(batch, "thread", threads) if vm else fn.map(batch, "serial")
-            lock = self._locks.setdefault(-1 if vm else copy, threading.Lock())
-            call = self._chunks[key] = BufferedCall(fn, lock)
+            if vm:
+                fn = self.vm_function.mapaccum("rollout_chunk", length, 2, {})
+                if batch > 1:
+                    fn = fn.map(batch, "thread", threads)
+                call = self._chunks[key] = BufferedCall(fn, self._lock)
+            else:
+                assert self.library is not None
+                fn = self.vm_function
+                sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
+                call = self._chunks[key] = LoopCall(self.library, sizes)
         return call
 
-    def jit_copy(self, copy: int) -> ca.Function:
-        """JIT step number ``copy`` (0 is ``function``; others are compiled on first use)."""
-        if copy == 0 or self.jit_opts is None:
-            return self.function
-        while len(self._copies) < copy:
-            fn = self.vm_function
-            inputs = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
-            name = f"closed_loop_step_copy{len(self._copies) + 1}"
-            outputs = list(fn(*inputs))
-            self._copies.append(ca.Function(name, inputs, outputs, self.jit_opts))
-        return self._copies[copy - 1]
+    def compile(self, mode: CompileMode, check_at: Sequence[np.ndarray]) -> None:
+        """Use compiled C from now on, checked against the VM at ``check_at`` (x, z, w)
+        (``"auto"``: stays in the VM, with a warning, when that fails)."""
+        self.check_at = tuple(np.asarray(v, dtype=float).reshape(-1) for v in check_at)
+        native = self._native(mode)
+        if native is None:
+            return
+        fn, jit, self.function, self.jit = self.function, self.jit, native.function, True
+        self.library = native.library
+        try:
+            self._check_loop()
+        except CompileError as err:
+            self.function, self.jit, self.library = fn, jit, None
+            self._chunks.clear()
+            if mode is CompileMode.JIT:
+                raise
+            warnings.warn(f"rollout: evaluating in CasADi's virtual machine ({err})",
+                          RuntimeWarning, stacklevel=3)  # fmt: skip
+
+    def _check_loop(self) -> None:
+        """The C loop's first step at ``check_at`` agrees with the VM's step, or both
+        report the QP unverified (the loop calls DAQP itself: the library's VM check
+        compared ``hocbf_fn``, the step with CasADi's conic)."""
+        x, z, w = self.check_at
+        (X, Z, OUT), _ = self.chunk(1)(x, z, w.reshape(1, -1))
+        want = [np.asarray(v, dtype=float).ravel() for v in self.vm_function(x, z, w)]
+        column = self.layout.slices["verdict"].start
+        if OUT[0, column] == want[2][column] == Verdict.UNVERIFIED_QP:
+            return
+        for name, got, ref in (("state", X[0], want[0]), ("controller state", Z[0], want[1]),
+                               ("outputs", OUT[0], want[2])):  # fmt: skip
+            if not np.allclose(got, ref, rtol=1e-9, atol=1e-12, equal_nan=True):
+                raise CompileError(f"the compiled chunk loop's {name} differs from the VM's")
+
+    def _native(self, mode: CompileMode) -> NativeCode | None:
+        """The step and its chunk loop compiled, the step checked against the VM."""
+        fn, verdict = self.vm_function, self.layout.slices["verdict"].start
+
+        def daqp_fails(want: list[np.ndarray]) -> bool:
+            # C code aborts where DAQP fails; the VM's verdict at that point says so
+            return bool(want[2][verdict] == Verdict.UNVERIFIED_QP)
+
+        sizes = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2), fn.nnz_out(2))
+        unverified = int(Verdict.UNVERIFIED_QP)
+        if self.step is None or self.pre is None or self.post is None:
+            driver, extra = loop_source(*sizes, verdict, unverified), ()
+        else:
+            step = self.step
+            q, n_diag = self.pre.nnz_out(0), self.pre.nnz_out(10)
+            driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag)
+            extra = (self.pre, self.post)
+        return compile_native(
+            fn, mode, check_at=self.check_at, failure_expected=daqp_fails, driver=driver,
+            extra=extra,
+        )  # fmt: skip
 
     def schedule(
         self, t: np.ndarray, p: np.ndarray | None = None, s: np.ndarray | None = None
@@ -242,11 +282,18 @@ def compile_step(
     safety_filter: Any,
     dt: float,
     mode: CompileMode,
+    check_at: Sequence[np.ndarray] | None = None,
 ) -> CompiledStep:
     """Build the step Function; NotCompilableError if a part has no symbolic form.
 
     The filter enters through its one step Function (docs/architecture.md): the rollout
-    evaluates exactly what :meth:`hocbf.SafetyFilter.solve` evaluates.
+    evaluates exactly what :meth:`hocbf.SafetyFilter.solve` evaluates. Unless ``mode`` is
+    VM the step is compiled (see :meth:`CompiledStep.compile`) and checked at
+    ``check_at`` = (x, z, w), by default the origin, the controller's initial state and
+    the inputs at t = 0 with zero parameters (the rollout passes its own first step).
+
+    Raises:
+        NotCompilableError: as above. CompileError: ``mode`` JIT and no working compiler.
     """
     if not isinstance(controller, CompilableController):
         raise NotCompilableError(
@@ -311,27 +358,40 @@ def compile_step(
             [x, z, w_all],
             [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag],
         )
-    opts = None if mode is CompileMode.VM else jit_options()
-    if opts is None and mode is CompileMode.JIT:
-        raise NotCompilableError(
-            "compile='jit' needs a C compiler (gcc or cc on PATH) and the DAQP headers of the "
-            "CasADi wheel; use compile='auto' to fall back to CasADi's virtual machine"
-        )
     args = (system, terms, step, n, nz, w_all.numel(), p_c, q, dt)
-    vm_function, layout = _step_function(*args, None)
-    function = vm_function if opts is None else _step_function(*args, opts)[0]
-    return CompiledStep(
-        function=function,
+    vm_function, layout, post = _step_function(*args)
+    pre = None
+    if step is not None:  # the step's first half for the C loop, every output dense
+        symbols = terms.sx_in()
+        pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
+    compiled = CompiledStep(
+        function=vm_function,
         vm_function=vm_function,
         layout=layout,
         step=step,
         n_filter_inputs=filter_inputs,
-        jit=opts is not None,
-        jit_opts=opts,
-        compile_s=time.perf_counter() - started,
+        jit=False,
+        compile_s=0.0,
         controller=controller,
         bounds=None if safety_filter is None else safety_filter.bounds,
+        pre=pre,
+        post=post,
     )
+    if mode is not CompileMode.VM:
+        if check_at is None:
+            check_at = (np.zeros(n), controller.initial_state(), _default_inputs(compiled))
+        compiled.compile(mode, check_at)
+    compiled.compile_s = time.perf_counter() - started
+    return compiled
+
+
+def _default_inputs(compiled: CompiledStep) -> np.ndarray:
+    """One schedule row at t = 0 with zero parameters and the filter's live settings."""
+    step = compiled.step
+    if step is None:
+        return compiled.schedule(np.zeros(1))[0]
+    settings = np.array([s.default for s in step.settings])
+    return compiled.schedule(np.zeros(1), np.zeros(step.n_params), settings)[0]
 
 
 def _step_function(
@@ -344,51 +404,87 @@ def _step_function(
     p_c: int,
     q: int,
     dt: float,
-    opts: dict[str, Any] | None,
-) -> tuple[ca.Function, Outputs]:
-    """The MX step: SX terms, the DAQP conic, the clip and RK4; JIT-compiled with ``opts``."""
+) -> tuple[ca.Function, Outputs, ca.Function | None]:
+    """The MX step (SX terms, the DAQP conic, then :func:`_post_function`: the verdict,
+    the clip and RK4), its layout and its post Function (None unfiltered)."""
     x, z, w = ca.MX.sym("x", n), ca.MX.sym("z", nz), ca.MX.sym("w", p)
     rk4 = rk4_step_function(system)
     layout = Outputs()
     if step is None:
         u_nom, z_next = terms(x, z, w)
         u = u_nom
-        layout.add("u", u)
-        layout.add("u_nom", u_nom)
-    else:
-        u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
-        n_z, k = step.nz, step.k
-        box = w[p_c : p_c + 4 * q]
-        lo, hi = box[:q], box[q : 2 * q]
-        t = w[p_c + 4 * q]
-        rest = w[p_c + 4 * q + 1 :]
-        # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
-        H = step.hessian
-        diagonal = bool(np.all(np.diag(np.diag(H)) == H))
-        h_sparsity = ca.Sparsity.diag(n_z) if diagonal else ca.Sparsity.dense(n_z, n_z)
-        solver = ca.conic(
-            "filter_qp",
-            "daqp",
-            {"h": h_sparsity, "a": ca.Sparsity.dense(k, n_z)},
-            {"error_on_fail": False},
+        x_next = rk4(x, u, dt)
+        code = ca.if_else(
+            finite(ca.vertcat(x_next, u)), float(Verdict.TRUSTED), float(Verdict.NON_FINITE)
         )
-        h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
-        sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
-                     ubx=bupper[:n_z])  # fmt: skip
-        z_qp = sol["x"]
-        # A verified point is clipped into the box (removes round-off only), as the driver does.
-        u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
-        z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
-        post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
-                                  rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
-        for name, expr in (
-            ("u", u), ("u_nom", u_nom), ("z", z_qp), ("lam_a", sol["lam_a"]),
-            ("lam_x", sol["lam_x"]), ("f", f), ("At", At), ("blower", blower),
-            ("bupper", bupper), ("use_qp", use_qp), ("flags", flags), ("diag", diag),
-            ("post", post),
-        ):  # fmt: skip
+        for name, expr in (("u", u), ("u_nom", u_nom), ("verdict", code)):
             layout.add(name, expr)
-    x_next = rk4(x, u, dt)
-    outputs = [x_next, z_next, layout.vector()]
-    fn = ca.Function("closed_loop_step", [x, z, w], outputs, opts or {})
-    return fn, layout
+        return _closed_loop(x, z, w, x_next, z_next, layout), layout, None
+    u_nom, z_next, _, f, At, blower, bupper, use_qp, u_pass, flags, diag = terms(x, z, w)
+    n_z, k = step.nz, step.k
+    # H is constant (FilterStep.hessian): a diagonal one keeps DAQP's diagonal factor
+    H = step.hessian
+    diagonal = bool(np.all(np.diag(np.diag(H)) == H))
+    h_sparsity = ca.Sparsity.diag(n_z) if diagonal else ca.Sparsity.dense(n_z, n_z)
+    solver = ca.conic(
+        "filter_qp",
+        "daqp",
+        {"h": h_sparsity, "a": ca.Sparsity.dense(k, n_z)},
+        {"error_on_fail": False},
+    )
+    h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
+    sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
+                 ubx=bupper[:n_z])  # fmt: skip
+    post, layout = _post_function(system, step, n, p, p_c, q, dt)
+    qp = (u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag)
+    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"])
+    fn = ca.Function("closed_loop_step", [x, z, w], [ca.densify(v) for v in (x_next, z_next, out)])
+    return fn, layout, post
+
+
+def _post_function(
+    system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float
+) -> tuple[ca.Function, Outputs]:
+    """The step after the QP, in SX: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass,
+    flags, diag, z_qp, lam_a, lam_x) -> (x_next, out): the verdict, the clip, the post
+    diagnostics and RK4 (the VM graph calls it after the conic, the C loop after DAQP)."""
+    n_z, k = step.nz, step.k
+    x, w, u_nom = ca.SX.sym("x", n), ca.SX.sym("w", p), ca.SX.sym("u_nom", q)
+    f, At = ca.SX.sym("f", n_z), ca.SX.sym("At", n_z, k)
+    blower, bupper = ca.SX.sym("blower", n_z + k), ca.SX.sym("bupper", n_z + k)
+    use_qp, u_pass = ca.SX.sym("use_qp"), ca.SX.sym("u_pass", q)
+    flags, diag = ca.SX.sym("flags", 2), ca.SX.sym("diag", step.function.nnz_out(8))
+    z_qp, lam_a, lam_x = ca.SX.sym("z_qp", n_z), ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n_z)
+    box = w[p_c : p_c + 4 * q]
+    lo, hi = box[:q], box[q : 2 * q]
+    t = w[p_c + 4 * q]
+    rest = w[p_c + 4 * q + 1 :]
+    # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
+    residual, verified = verdict_function(n_z, k, step.hessian)(
+        f, At, blower, bupper, z_qp, lam_a, lam_x
+    )
+    # A verified point is clipped into the box (removes round-off only), as the driver does.
+    u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
+    z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
+    post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
+                              rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
+    x_next = rk4_step_function(system)(x, u, dt)
+    unverified = ca.logic_and(use_qp, verified < 0.5)
+    code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
+    code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
+    code = ca.if_else(finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code)
+    layout = Outputs()
+    for name, expr in (
+        ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp), ("flags", flags),
+        ("residual", residual), ("diag", diag), ("post", post),
+    ):  # fmt: skip
+        layout.add(name, expr)
+    inputs = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp, lam_a, lam_x]
+    outputs = [ca.densify(x_next), ca.densify(layout.vector())]
+    return ca.Function("hocbf_post", inputs, outputs), layout
+
+
+def _closed_loop(x: ca.MX, z: ca.MX, w: ca.MX, x_next: ca.MX, z_next: ca.MX, layout: Outputs):
+    """The step Function; every output dense (buffers and compiled code assume it)."""
+    outputs = [ca.densify(v) for v in (x_next, z_next, layout.vector())]
+    return ca.Function("closed_loop_step", [x, z, w], outputs)

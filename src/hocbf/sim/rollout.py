@@ -1,10 +1,11 @@
 """Compiled closed-loop rollouts: ``simulate``'s loop run in CasADi, chunk by chunk.
 
 The horizon runs in chunks through a ``mapaccum`` of one compiled step (controller +
-filter QP + RK4, see :mod:`hocbf.sim.compiled_step`). After each chunk every step is
-checked in NumPy (:mod:`hocbf.sim.rollout_check`); the first step the compiled path cannot
-vouch for -- an answer that fails the residual or KKT check (an infeasible or failed QP),
-non-finite QP data or a non-finite value -- is redone exactly as :func:`hocbf.simulate` does it
+filter QP + RK4, see :mod:`hocbf.sim.compiled_step`). Every step carries its verdict,
+computed inside the step from the QP data (:mod:`hocbf.qp.measure`); the first step the
+compiled path cannot vouch for -- an answer that fails the residual or KKT check (an
+infeasible or failed QP), non-finite QP data or a non-finite value -- is redone exactly as
+:func:`hocbf.simulate` does it
 (controller, ``safety_filter.solve``, RK4), and the compiled loop restarts after it. So
 certified INFEASIBLE statuses and the least-violation fallback come from the filter
 itself, and the trajectory matches ``simulate``'s. The filter enters the loop through its
@@ -30,9 +31,9 @@ from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import PRIMAL_TOL, QPStatus
-from hocbf.sim.compiled_step import CompiledStep, compile_step, jit_options
-from hocbf.sim.rollout_check import InfoTable, chunk_kkt_ok, chunk_residuals
+from hocbf.qp import QPStatus
+from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict, compile_step
+from hocbf.sim.rollout_check import InfoTable
 from hocbf.sim.simulate import (
     StatefulController,
     check_controller_output,
@@ -55,6 +56,9 @@ MAX_PYTHON_RUN = 64
 COMPILED_REASON = "compiled daqp (CasADi conic): point and KKT conditions verified"
 
 _CACHE: dict[tuple, tuple[Any, CompiledStep]] = {}
+# Steps done in Python take turns across threads (rollout_batch's groups, or rollouts
+# called from several threads): a filter's numeric driver serves one caller at a time.
+_PYTHON_STEPS = threading.Lock()
 _CACHE_SIZE = 8
 
 
@@ -78,8 +82,10 @@ def rollout(
             for :func:`hocbf.simulate`. The controller must implement
             :class:`hocbf.sim.compiled_step.CompilableController` (``hocbf.controllers.PID``
             does); the filter any :class:`hocbf.SafetyFilter` with solver "daqp".
-        compile: ``"auto"`` (JIT with gcc -O2 when a compiler is found, else CasADi's
-            virtual machine), ``"jit"`` or ``"vm"``.
+        compile: ``"auto"`` (compiled C through :mod:`hocbf.core.compiled` when a
+            compiler is found and the code checks out against the VM at the first step,
+            else CasADi's virtual machine), ``"jit"`` (C or :class:`hocbf.CompileError`)
+            or ``"vm"``.
         params: the filter's runtime parameters (see :meth:`hocbf.SafetyFilter.solve`):
             None, one value for the whole run, or a callable ``t -> value`` of time only,
             tabulated at the step times t_k into the per-step schedule (so the compiled
@@ -102,12 +108,15 @@ def rollout(
             does not have n_controls entries (as ``simulate``).
         NotCompilableError: the controller, filter or a Type-2 activation has no symbolic
             form (the message names it and the protocol to implement).
+        CompileError: ``compile="jit"`` and no working C compiler.
         SimulationError, InfeasibleQPError: as ``simulate``.
     """
     policy, n_steps, x = _checked_run(system, x0, dt, duration, on_infeasible)
     _check_loop(system, controller, safety_filter, x)
-    compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
+    compiled = _compiled(
+        system, controller, safety_filter, dt, CompileMode.parse(compile), x, params
+    )
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
     run = _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
     wall = time.perf_counter()
@@ -130,12 +139,13 @@ def rollout_batch(
 ) -> list[Trajectory]:
     """:func:`rollout` from each row of ``x0s`` (B, n), the B runs in one CasADi call.
 
-    Runs advance together through a ``map`` of the chunk Function: in the VM a CasADi
-    thread map over ``threads`` threads; JIT-compiled, the runs are split into ``threads``
-    groups, each run serially by its own compiled copy in its own Python thread (the JIT
-    code is not thread-safe, see docs/rollout.md; each extra copy costs one more build).
-    A run whose chunk holds a step that needs the Python path leaves the batch there and
-    is finished on its own, as :func:`rollout` would continue it. Returns one Trajectory
+    Compiled, the runs are split into ``threads`` groups, each group run by run in its
+    own Python thread, all on the one compiled library (its chunk loop is thread-safe and
+    runs without the GIL, see docs/rollout.md). In
+    the VM the runs advance together through a CasADi thread map of the chunk Function
+    over ``threads`` threads; a run whose chunk holds a step that needs the Python path
+    leaves the batch there and is finished on its own, as :func:`rollout` would continue
+    it. Returns one Trajectory
     per row, equal to ``rollout`` from that row; ``metadata["wall_s"]`` is the batch's
     wall time divided by B.
     """
@@ -149,31 +159,33 @@ def rollout_batch(
     checked = [_checked_run(system, x0, dt, duration, on_infeasible) for x0 in x0s]
     policy, n_steps = checked[0][0], checked[0][1]
     _check_loop(system, controller, safety_filter, checked[0][2])
-    compiled = _compiled(system, controller, safety_filter, dt, CompileMode.parse(compile))
     t_grid = np.arange(n_steps + 1) * dt
+    mode = CompileMode.parse(compile)
+    compiled = _compiled(system, controller, safety_filter, dt, mode, checked[0][2], params)
     p, schedule = _schedule(compiled, safety_filter, params, t_grid)
     runs = [
         _Run(system, controller, safety_filter, compiled, policy, x, t_grid, schedule, p)
         for _, _, x in checked
     ]
     wall = time.perf_counter()
-    if compiled.jit and threads > 1 and len(runs) > 1:
-        # one Python thread per group, each with its own compiled copy (the JIT code is
-        # not thread-safe); CasADi releases the GIL while it evaluates
+    if compiled.jit:
+        # compiled: each run is its own C loop; one Python thread per group of runs (the
+        # loop is thread-safe and ctypes releases the GIL while it runs); steps done in
+        # Python take turns (_PYTHON_STEPS)
         n_groups = min(int(threads), len(runs))
         groups = [runs[g::n_groups] for g in range(n_groups)]
-        workers = [
-            threading.Thread(target=_batch_loop, args=(group, n_steps, 1, copy))
-            for copy, group in enumerate(groups)
-        ]
+        workers = [threading.Thread(target=_finish_group, args=(group,)) for group in groups]
         for worker in workers:
             worker.start()
         for worker in workers:
             worker.join()
+        for r in runs:
+            if r.error is not None:
+                raise r.error
     else:
-        _batch_loop(runs, n_steps, int(threads), 0)
-    for r in runs:
-        r.finish(None)
+        _batch_loop(runs, n_steps, int(threads))
+        for r in runs:
+            r.finish(None)
     wall = time.perf_counter() - wall
     return [
         r.trajectory(wall / len(runs), x0=x0, dt=dt, duration=duration)
@@ -181,12 +193,22 @@ def rollout_batch(
     ]
 
 
-def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None:
-    """Advance ``runs`` together by chunks while every chunk is clean for all of them.
+def _finish_group(runs: list[_Run]) -> None:
+    """Finish ``runs`` one after the other (a worker thread); an error is kept on its run
+    and raised by the caller, in run order."""
+    for r in runs:
+        try:
+            r.finish(None)
+        except Exception as err:  # noqa: BLE001 -- re-raised in the calling thread
+            r.error = err
+            return
 
-    Runs thread-safely: only the compiled copy ``copy`` and NumPy are used here. A run
-    whose chunk holds an untrusted step keeps the steps before it and leaves the batch;
-    if the JIT call fails, every run leaves. ``_Run.finish`` continues them afterwards.
+
+def _batch_loop(runs: list[_Run], n_steps: int, threads: int) -> None:
+    """Advance ``runs`` together by VM chunks while every chunk is clean for all of them.
+
+    A run whose chunk holds an untrusted step keeps the steps before it and leaves the
+    batch; if the call fails, every run leaves. ``_Run.finish`` continues them afterwards.
     """
     in_batch = list(range(len(runs)))
     length = min(MAX_CHUNK, n_steps)
@@ -195,8 +217,7 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
         k = runs[in_batch[0]].k
         size = min(length, n_steps - k)
         W = runs[0].schedule[k : k + size]
-        # runs that left the batch get a batch member's state: their own (at another
-        # step) could make DAQP fail, which aborts the whole JIT call
+        # runs that left the batch get a batch member's state (theirs is at another step)
         stand_in = runs[in_batch[0]]
         members = [r if b in in_batch else stand_in for b, r in enumerate(runs)]
         inputs = (
@@ -205,7 +226,7 @@ def _batch_loop(runs: list[_Run], n_steps: int, threads: int, copy: int) -> None
             np.tile(W, (len(runs), 1)),
         )
         started = time.perf_counter()
-        (X, Z, OUT), ok = compiled.chunk(size, len(runs), threads, copy=copy)(*inputs)
+        (X, Z, OUT), ok = compiled.chunk(size, len(runs), threads)(*inputs)
         if not ok:  # a failed call writes nothing: each run goes on alone (VM rerun there)
             return
         seconds = (time.perf_counter() - started) / len(in_batch)
@@ -268,15 +289,20 @@ def _checked_run(
 
 
 def _compiled(
-    system: Any, controller: Any, safety_filter: Any, dt: float, mode: CompileMode
+    system: Any,
+    controller: Any,
+    safety_filter: Any,
+    dt: float,
+    mode: CompileMode,
+    x0: np.ndarray,
+    params: Any,
 ) -> CompiledStep:
     """Build (or reuse) the step Function; the cache holds the objects, so ids stay theirs.
 
     The key also holds the objects' plain attributes, so a filter whose k_F0 (or a PID
-    whose gains) changed since the last call is compiled afresh.
+    whose gains) changed since the last call is compiled afresh. Compiled code is checked
+    against the VM at this run's first step (x0 and the inputs at t = 0).
     """
-    if mode is CompileMode.AUTO:
-        mode = CompileMode.VM if jit_options() is None else CompileMode.JIT
     # a filter enters the loop through its step alone (the box is a schedule input), so
     # filters sharing one step (SafetyFilter.with_bounds) share the loop
     part = safety_filter.step if isinstance(safety_filter, SafetyFilter) else safety_filter
@@ -294,7 +320,13 @@ def _compiled(
         if compiled.controller is not controller or compiled.bounds is not bounds:
             compiled = dataclasses.replace(compiled, controller=controller, bounds=bounds)
         return compiled
-    compiled = compile_step(system, controller, safety_filter, dt, mode)
+    compiled = compile_step(system, controller, safety_filter, dt, CompileMode.VM)
+    if mode is not CompileMode.VM:
+        started = time.perf_counter()
+        _, first = _schedule(compiled, safety_filter, params, np.array([0.0, dt]))
+        z0 = np.asarray(controller.initial_state(), dtype=float)
+        compiled.compile(mode, (x0, z0, first[0]))
+        compiled.compile_s += time.perf_counter() - started
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = ((system, controller, part), compiled)
@@ -357,18 +389,14 @@ class _Run:
             "non_finite": 0,
             "after_python": 0,
         }
-        self.vm_reruns = 0
+        self.error: Exception | None = None
         self.pending: str | None = None  # reason of a step left for the Python path
 
     # -- compiled chunks -------------------------------------------------------------
-    def _evaluate(self, length: int, batch: int, threads: int, inputs: tuple) -> list[np.ndarray]:
-        """One chunk call; a failed JIT call (DAQP failure aborts C code) reruns in the VM."""
-        out, ok = self.compiled.chunk(length, batch, threads)(*inputs)
-        if not ok and self.compiled.jit:
-            # the VM always completes: a non-finite state there is a real one, and the
-            # checks send that step to the Python path, which reports it as simulate does
-            self.vm_reruns += 1
-            out, _ = self.compiled.chunk(length, batch, threads, vm=True)(*inputs)
+    def _evaluate(self, length: int, inputs: tuple) -> list[np.ndarray]:
+        """One chunk of this run: X, Z, OUT (compiled: up to the first untrusted step,
+        where a step whose C code aborted on a DAQP failure is reported unverified)."""
+        out, _ = self.compiled.chunk(length)(*inputs)
         return out
 
     def finish(self, progress: Callable[[int, int], None] | None) -> None:
@@ -382,7 +410,7 @@ class _Run:
             size = min(length, self.N - self.k)  # the last chunk ends at the horizon
             W = self.schedule[self.k : self.k + size]
             started = time.perf_counter()
-            X, Z, OUT = self._evaluate(size, 1, 1, (self.x, self.z, W))
+            X, Z, OUT = self._evaluate(size, (self.x, self.z, W))
             seconds = time.perf_counter() - started
             k = self.k
             if self.take_chunk(X, Z, OUT, W, seconds):
@@ -413,7 +441,8 @@ class _Run:
         """
         L = X.shape[0]
         out = OUT
-        trusted, reason, use_qp, residual = self._verify(X, out, W)
+        code, use_qp, residual = self._verdicts(out)
+        trusted = code == Verdict.TRUSTED
         bad = np.flatnonzero(~trusted)
         j = int(bad[0]) if bad.size else L
         if j:
@@ -424,10 +453,10 @@ class _Run:
         if j == L:
             return True
         if python_now:
-            self.python_reasons[reason[j]] += 1
+            self.python_reasons[REASONS[Verdict(int(code[j]))]] += 1
             self._python_step()
         else:
-            self.pending = str(reason[j])
+            self.pending = REASONS[Verdict(int(code[j]))]
         return False
 
     def _params_mapping(self) -> Any:
@@ -437,41 +466,14 @@ class _Run:
         p = self.params[self.k]
         return {b.name: p[b.start : b.start + b.size] for b in self.filter.step.params}
 
-    def _qp_blocks(self, out: np.ndarray) -> dict[str, np.ndarray]:
-        layout, step = self.compiled.layout, self.compiled.step
-        L, nz, k = out.shape[0], step.nz, step.k
-        blower, bupper = layout.take("blower", out), layout.take("bupper", out)
-        return {
-            "H": np.broadcast_to(step.hessian, (L, nz, nz)),
-            "f": layout.take("f", out),
-            "A": layout.take("At", out).reshape(L, k, nz),
-            "c": blower[:, nz:],
-            "zlo": blower[:, :nz],
-            "zhi": bupper[:, :nz],
-        }
-
-    def _verify(self, X: np.ndarray, out: np.ndarray, W: np.ndarray):
+    def _verdicts(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(verdict code, use_qp, residual) per step of a chunk's output rows."""
         layout = self.compiled.layout
-        u, u_nom = layout.take("u", out), layout.take("u_nom", out)
-        finite = np.isfinite(X).all(axis=1) & np.isfinite(u).all(axis=1)
-        finite &= np.isfinite(u_nom).all(axis=1)
-        L = out.shape[0]
-        reason = np.full(L, "non_finite", dtype=object)
+        code = layout.take("verdict", out)[:, 0]
         if self.compiled.step is None:
-            return finite, reason, np.zeros(L, dtype=bool), np.full(L, np.nan)
-        qp = self._qp_blocks(out)
-        z = layout.take("z", out)
-        lam_a, lam_x = layout.take("lam_a", out), layout.take("lam_x", out)
+            return code, np.zeros(len(code), dtype=bool), np.full(len(code), np.nan)
         use_qp = layout.take("use_qp", out)[:, 0] > 0.5
-        qp_finite = layout.take("flags", out)[:, 1] > 0.5
-        residual = chunk_residuals(qp["A"], qp["c"], z, qp["zlo"], qp["zhi"])
-        verified = (residual <= PRIMAL_TOL) & chunk_kkt_ok(
-            qp["H"], qp["f"], qp["A"], qp["c"], z, lam_a, lam_x, qp["zlo"], qp["zhi"]
-        )
-        reason[finite & ~qp_finite] = "non_finite_qp"
-        reason[finite & qp_finite & use_qp & ~verified] = "unverified_qp"
-        trusted = finite & qp_finite & (~use_qp | verified)
-        return trusted, reason, use_qp, residual
+        return code, use_qp, layout.take("residual", out)[:, 0]
 
     def _record_compiled(
         self, X: np.ndarray, out: np.ndarray, use_qp: np.ndarray, residual: np.ndarray
@@ -493,7 +495,10 @@ class _Run:
         columns = step.diagnostics.decode_rows(layout.take("diag", out))
         columns.update(step.post_diagnostics.decode_rows(layout.take("post", out)))
         columns["qp_status"] = qp_status
-        columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
+        if use_qp.all():  # the usual chunk: one reason, broadcast (no array of strings)
+            columns["solver_reason"] = np.broadcast_to(np.array(COMPILED_REASON), (j,))
+        else:
+            columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
         columns["residual"] = np.where(use_qp, residual, np.nan)
         columns["fallback"] = np.zeros(j, dtype=bool)
         columns["worst_violation"] = np.zeros(j)
@@ -503,6 +508,10 @@ class _Run:
 
     # -- one step exactly as simulate ----------------------------------------------------
     def _python_step(self) -> None:
+        with _PYTHON_STEPS:
+            self._python_step_unlocked()
+
+    def _python_step_unlocked(self) -> None:
         k, x, z, q = self.k, self.x, self.z, self.q
         t = float(self.t[k])
         ctrl = self.controller
@@ -540,7 +549,6 @@ class _Run:
             "build_s": self.compiled.compile_s,
             "python_steps": int(sum(self.python_reasons.values())),
             "python_reasons": dict(self.python_reasons),
-            "vm_reruns": self.vm_reruns,
         }
         info = self.info.finish()
         info["solve_s"] = self.solve_s
