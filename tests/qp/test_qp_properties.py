@@ -10,7 +10,7 @@ than clarabel's (an interior-point method sharing no code with DAQP).
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from qp_cases import KINDS, finite, judge, make_case, violation
 
@@ -26,6 +26,13 @@ cases = st.builds(
     st.integers(0, 2**32 - 1),
 )
 _PREPARED: dict[tuple[int, int], PreparedQP] = {}
+
+
+def _unit_rows(qp: QP) -> QP:
+    """The same QP with each row and its bound divided by the row's inf-norm (zero rows kept)."""
+    norms = np.abs(qp.A).max(axis=1, initial=0.0)
+    s = np.where(norms > 0, norms, 1.0)
+    return QP(qp.H, qp.q, qp.A / s[:, None], qp.c / s, qp.lower, qp.upper, qp.row_names)
 
 
 def prepared_solve(qp: QP):
@@ -64,12 +71,17 @@ def test_no_wrong_optimal_or_infeasible_answer(path, case):
 
 @SETTINGS
 @given(case=cases)
+@example(case=("tiny", make_case(np.random.default_rng(61443), "tiny")))
 def test_optimal_objective_is_no_worse_than_an_independent_solver(case):
     kind, qp = case
     sol = solve_qp(qp, "daqp")
     if sol.status is not QPStatus.OPTIMAL or kind == "ill_conditioned":
         return
-    ref = solve_clarabel(qp)
+    # Clarabel's tolerances are absolute: on rows of norm 1e-9 a point it calls feasible
+    # may violate them by 1e-6 in the scaled measure, which buys it a lower objective than
+    # any feasible point (seed 61443, kind "tiny": 2.4e-6). The same QP with every row
+    # divided by its inf-norm has the same optimum and meets its tolerances in that measure.
+    ref = solve_clarabel(_unit_rows(qp))
     if ref.flag is not RawFlag.OPTIMAL or violation(qp, ref.u) > PRIMAL_TOL:
         return  # the reference could not give a feasible point to compare with
     ours, theirs = objective(qp, sol.u), objective(qp, ref.u)
