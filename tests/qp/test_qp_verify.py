@@ -276,3 +276,30 @@ def test_closest_least_violation_violates_no_more_than_the_lp_optimum(qp):
     _, s_lp = least_violation(qp)
     _, s_star = closest_least_violation(qp)
     assert s_star <= s_lp + PRIMAL_TOL
+
+
+# --- the certified least violation, reused by the fallback --------------------------------
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])  # closed forms (1, 2 rows) and the LP (3 rows)
+def test_certified_infeasible_solution_carries_the_least_violation(k):
+    rng = np.random.default_rng(k)
+    A = rng.normal(size=(k, 3))
+    c = np.abs(A).sum(axis=1) + 1.0 + rng.uniform(size=k)  # out of reach of |u| <= 1
+    qp = QP(np.eye(3), rng.normal(size=3), A, c, -np.ones(3), np.ones(3))
+    sol = solve_qp(qp, "daqp")
+    assert sol.status is QPStatus.INFEASIBLE
+    _, s_lp = least_violation(qp)
+    assert sol.least_violation == pytest.approx(s_lp, rel=1e-9, abs=1e-12)
+    given_u, given_s = closest_least_violation(qp, sol.least_violation)
+    fresh_u, fresh_s = closest_least_violation(qp)
+    np.testing.assert_array_equal(given_u, fresh_u)
+    assert given_s == fresh_s
+
+
+def test_an_optimal_solution_has_no_least_violation():
+    qp = QP(
+        np.eye(2), np.zeros(2), np.array([[1.0, 0.0]]), np.array([0.5]), -np.ones(2), np.ones(2)
+    )
+    sol = solve_qp(qp, "daqp")
+    assert sol.status is QPStatus.OPTIMAL and math.isnan(sol.least_violation)

@@ -139,13 +139,15 @@ class StepDriver:
 
     def _unsolved(self, policy: OnInfeasible) -> tuple[np.ndarray, QPStatus, dict[str, Any]]:
         """A QP DAQP did not solve to a verified optimum, or another solver's answer."""
-        qp = self.qp
-        # DAQP's own answer is verified (no second solve); other solvers solve a copy
-        daqp = self.solver == "daqp"
-        solution = qp.solution() if daqp else solve_qp(qp.snapshot(), self.solver)
         # switched-off Type-2 rows are not part of what a fallback or an error reports
+        snapshot = drop_vacuous_rows(self.qp.snapshot())
+        # DAQP's own answer is verified (no second solve); other solvers solve the copy
+        if self.solver == "daqp":
+            solution = self.qp.solution(snapshot)
+        else:
+            solution = solve_qp(snapshot, self.solver)
         common: dict[str, Any] = {}
-        z, status = interpret(drop_vacuous_rows(qp.snapshot()), solution, policy, common)
+        z, status = interpret(snapshot, solution, policy, common)
         return z, status, common
 
     def _non_finite(self) -> tuple[np.ndarray, QPStatus, dict[str, Any]]:
@@ -183,7 +185,9 @@ def interpret(
         raise InfeasibleQPError(
             f"safety-filter QP is infeasible (certified): {solution.reason}", qp, solution
         )
-    z, worst = closest_least_violation(qp)
+    # a certified infeasible QP's least violation is known: the fallback starts from it
+    least = solution.least_violation if solution.status is QPStatus.INFEASIBLE else None
+    z, worst = closest_least_violation(qp, least)
     info.update(residual=math.nan, fallback=True, worst_violation=float(worst))
     return z, solution.status
 

@@ -147,8 +147,9 @@ class PreparedQP:
             return self._clipped.copy()
         return None
 
-    def solution(self) -> QPSolution:
-        """The verified :class:`QPSolution` of the last solve, as :func:`solve_qp` gives it."""
+    def solution(self, snapshot: QP | None = None) -> QPSolution:
+        """The verified :class:`QPSolution` of the last solve, as :func:`solve_qp` gives it
+        (``snapshot``: a :meth:`snapshot` the caller already holds)."""
         if self._raw is None:
             direct = self._direct
             x, exitflag, iterations = None, direct.exitflag, direct.iterations
@@ -156,7 +157,8 @@ class PreparedQP:
             x, exitflag, iterations = self._raw
         if x is None and exitflag > 0:
             x = self._u.copy()
-        return verify(self.snapshot(), daqp_result(x, exitflag, iterations), "daqp")
+        qp = self.snapshot() if snapshot is None else snapshot
+        return verify(qp, daqp_result(x, exitflag, iterations), "daqp")
 
     def solve(self) -> QPSolution:
         """Solve and verify; same contract as :func:`hocbf.qp.solve_qp` (u not clipped)."""

@@ -7,6 +7,7 @@ solver's own format happens only in :mod:`hocbf.qp.backends`.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -216,6 +217,9 @@ class QPSolution:
         solver: name of the backend that ran.
         reason: human-readable explanation of the status.
         iterations: backend iteration count when it reports one.
+        least_violation: where a backend's infeasibility claim was checked, the least
+            worst scaled violation any input in the box achieves (> PRIMAL_TOL for a
+            certified INFEASIBLE); nan otherwise. The fallback reuses it.
     """
 
     status: QPStatus
@@ -224,6 +228,7 @@ class QPSolution:
     solver: str
     reason: str
     iterations: int | None = None
+    least_violation: float = math.nan
 
     @property
     def ok(self) -> bool:

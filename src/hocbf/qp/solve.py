@@ -72,17 +72,19 @@ def verify(qp: QP, raw: RawResult, solver: str, checked: bool = False) -> QPSolu
         )
         return QPSolution(QPStatus.FAILED, raw.u, res, solver, reason, raw.iterations)
     if raw.flag is RawFlag.INFEASIBLE:
-        least = min_worst_violation(qp)
+        least = min_worst_violation(qp, checked=True)
         if least > PRIMAL_TOL:
             reason = (
                 f"{raw.message}; certified: every input in the box violates some row by at "
                 f"least {least:.3e} (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
             )
-            return QPSolution(QPStatus.INFEASIBLE, None, math.nan, solver, reason, raw.iterations)
-        reason = (
-            f"{raw.message}, but the certificate disagrees: an input in the box violates "
-            f"the rows by only {least:.3e} <= PRIMAL_TOL = {PRIMAL_TOL:g}"
-        )
-        return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, raw.iterations)
+            status = QPStatus.INFEASIBLE
+        else:
+            reason = (
+                f"{raw.message}, but the certificate disagrees: an input in the box violates "
+                f"the rows by only {least:.3e} <= PRIMAL_TOL = {PRIMAL_TOL:g}"
+            )
+            status = QPStatus.FAILED
+        return QPSolution(status, None, math.nan, solver, reason, raw.iterations, least)
     reason = f"backend failed: {raw.message}"
     return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, raw.iterations)

@@ -236,21 +236,25 @@ def certify_infeasible(qp: QP) -> bool:
     return min_worst_violation(qp) > PRIMAL_TOL
 
 
-def min_worst_violation(qp: QP) -> float:
+def min_worst_violation(qp: QP, checked: bool = False) -> float:
     """Least worst scaled row violation over the box (``inf`` if the box is empty).
+
+    ``checked=True``: the caller has dropped the switched-off rows and :func:`data_fault`
+    passed (verification, which has done both).
 
     Raises:
         QPError: NaN/inf in H, q, A or c, or a NaN bound.
     """
     if np.any(qp.lower > qp.upper):
         return math.inf
-    qp = drop_vacuous_rows(qp)
-    _require_finite(qp)
+    if not checked:
+        qp = drop_vacuous_rows(qp)
+        _require_finite(qp)
     closed = _closed_form_least_violation(qp)
     return least_violation(qp)[1] if closed is None else closed
 
 
-def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
+def closest_least_violation(qp: QP, least: float | None = None) -> tuple[np.ndarray, float]:
     """Among the least-violating bounded inputs, the one minimising the QP objective.
 
     This is the documented fallback input of the safety filters when their QP is
@@ -259,6 +263,10 @@ def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
     Finds the least violation s_star (closed form for one row, or two rows in a finite
     box; else the LP of :func:`least_violation`), then solves the QP with each row relaxed
     to ``A_i u >= c_i - (s_star + margin) s_i`` with DAQP at a tight primal tolerance.
+
+    Args:
+        least: the least violation s_star when the caller has it already (a verified
+            infeasibility claim's :attr:`QPSolution.least_violation`); found here if None.
 
     Returns:
         u: (n,) inside the box exactly.
@@ -270,7 +278,9 @@ def closest_least_violation(qp: QP) -> tuple[np.ndarray, float]:
     qp = drop_vacuous_rows(qp)  # same point dimension: only rows go
     _require_finite(qp)
     # With a closed-form optimum the LP point is needed only if the relaxed QP fails.
-    s_lv = _closed_form_least_violation(qp)
+    s_lv = least if least is not None and math.isfinite(least) else None
+    if s_lv is None:
+        s_lv = _closed_form_least_violation(qp)
     u_lv = None
     if s_lv is None:
         u_lv, s_lv = least_violation(qp)
