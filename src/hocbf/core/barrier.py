@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from hocbf.core.class_k import Linear, Power, check_class_k
+from hocbf.core.compiled import BufferedMap
 from hocbf.core.symbolic import as_vector, is_structurally_zero, to_sx
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import DimensionError, RelativeDegreeError
@@ -136,7 +137,7 @@ class HOCBF:
             function_name(name, "constraint"), inputs, [self.a_expr, self.c_expr]
         )
         self._ones = np.ones(m)
-        self._psi_maps: dict[int, ca.Function] = {}  # psi_samples: N -> mapped psi
+        self._psi_maps: dict[int, BufferedMap] = {}  # psi_samples: N -> mapped psi
 
     # -- symbolic ----------------------------------------------------------------------
     def lie_f(self, expr: ca.SX) -> ca.SX:
@@ -221,9 +222,8 @@ class HOCBF:
         if fn is None:  # a map costs more to build than to evaluate: keep the last few
             if len(self._psi_maps) >= 4:
                 self._psi_maps.pop(next(iter(self._psi_maps)))
-            fn = self._psi_maps[N] = self.psi_function.map(N)
-        out = fn(T[None, :], X.T, P.T, np.ones((self.relative_degree, N)))
-        return np.asarray(out, dtype=float).reshape(self.relative_degree, N).T
+            fn = self._psi_maps[N] = BufferedMap(self.psi_function, N)
+        return fn(T[:, None], X, P, np.ones((N, self.relative_degree)))[0]
 
     def constraint(
         self, x: Any, t: float = 0.0, params: Any = None, delta: Any = None

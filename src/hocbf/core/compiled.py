@@ -28,6 +28,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -142,6 +143,34 @@ class CompiledFunction:
     def __repr__(self) -> str:
         how = "C" if self.compiled else "VM"
         return f"CompiledFunction({self.function.name()!r}, {how})"
+
+
+class BufferedMap:
+    """``function.map(n)`` on NumPy row blocks, evaluated in the VM through buffers.
+
+    Calling a mapped Function with NumPy arrays converts them to CasADi matrices, which
+    costs more than evaluating it (the arm's end-effector map at 4,500 points: 2.5 ms
+    against 0.85 ms on buffers). Thread-safe (one lock: the buffers are shared).
+
+    Args:
+        function: a Function of dense column-vector inputs and outputs.
+        n: the number of points.
+
+    Call with one (n, nnz_in(i)) array per input (a C-ordered (n, k) block is the
+    column-major (k, n) matrix the map takes); returns one (n, nnz_out(j)) copy per output.
+    """
+
+    def __init__(self, function: ca.Function, n: int) -> None:
+        self.n = int(n)
+        self._call = CompiledFunction(function.map(self.n), "vm")
+        self._lock = threading.Lock()
+
+    def __call__(self, *blocks: np.ndarray) -> list[np.ndarray]:
+        with self._lock:
+            for buffer, block in zip(self._call.inputs, blocks, strict=True):
+                buffer[:] = np.broadcast_to(block, (self.n, buffer.size // self.n)).reshape(-1)
+            self._call.evaluate()
+            return [out.reshape(self.n, -1).copy() for out in self._call.outputs]
 
 
 def _buffers(given: Sequence[np.ndarray | None], sizes: list[int]) -> tuple[np.ndarray, ...]:

@@ -9,6 +9,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from hocbf.core.compiled import BufferedMap
 from hocbf.paper.scenarios.arm import ArmScenario
 from hocbf.paper.scenarios.metrics import run_metrics
 from hocbf.paper.scenarios.run_result import RunResult, infeasible_steps
@@ -77,7 +78,7 @@ def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
 
 
 def _positions(model: Any, q: np.ndarray) -> np.ndarray:
-    return np.asarray(_end_effector_map(model, q.shape[0])(q.T)).T
+    return _end_effector_map(model, q.shape[0])(q)[0]
 
 
 @functools.lru_cache(maxsize=8)
@@ -92,11 +93,11 @@ def _reference_path(model: Any, reference: Any, t: bytes) -> tuple[np.ndarray, n
 
 
 @functools.lru_cache(maxsize=16)
-def _end_effector_map(model: Any, n: int) -> ca.Function:
-    """(x_e, y_e) at n joint vectors (3, n) -> (2, n); kept, since a study measures
+def _end_effector_map(model: Any, n: int) -> BufferedMap:
+    """(x_e, y_e) at n joint vectors (n, 3) -> (n, 2); kept, since a study measures
     thousands of runs of one arm (and building the map costs more than evaluating it)."""
     sym = ca.SX.sym("q", 3)
-    return ca.Function("ee", [sym], [model.end_effector(sym)]).map(n)
+    return BufferedMap(ca.Function("ee", [sym], [model.end_effector(sym)]), n)
 
 
 def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndarray:
