@@ -85,6 +85,10 @@ class StudyStore:
                     + _differences(json.loads(stored["spec_json"]), spec.canonical())
                     + " Use another --db for this spec."
                 )
+            # With the write-ahead log, NORMAL syncs at checkpoints, not at every commit: a
+            # killed process still keeps every committed row (a power cut or an OS crash can
+            # lose the last ones, never corrupt the file); FULL cost about 3 ms a row.
+            conn.execute("PRAGMA synchronous = NORMAL")
         except BaseException:
             conn.close()
             raise
