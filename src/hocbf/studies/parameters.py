@@ -12,8 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import ndtr
-from scipy.stats import truncnorm
 
 Number = float | int
 
@@ -110,6 +108,8 @@ class Normal:
     def sample(self, rng: np.random.Generator) -> float:
         if math.isinf(self.low) and math.isinf(self.high):
             return float(rng.normal(self.mean, self.std))
+        from scipy.stats import truncnorm  # on demand: scipy.stats takes 1-2 s to import
+
         a, b = (self.low - self.mean) / self.std, (self.high - self.mean) / self.std
         return float(truncnorm.ppf(rng.random(), a, b, loc=self.mean, scale=self.std))
 
@@ -118,6 +118,8 @@ class Normal:
 
     def mass(self) -> float:
         """Probability of [low, high] under the untruncated N(mean, std^2)."""
+        from scipy.special import ndtr
+
         a, b = (self.low - self.mean) / self.std, (self.high - self.mean) / self.std
         if a > 0:  # upper tail: survival functions keep the precision
             return float(ndtr(-a) - ndtr(-b))
