@@ -93,3 +93,21 @@ def test_compile_error_is_the_one_error_of_hocbf_errors():
     assert CompileError is errors.CompileError is hocbf.CompileError
     assert issubclass(CompileError, errors.HocbfError) and issubclass(CompileError, RuntimeError)
     assert issubclass(errors.NotCompilableError, TypeError)  # "no symbolic form" stays apart
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_a_library_checked_in_this_process_is_not_checked_again_until_it_changes(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setenv("HOCBF_CACHE_DIR", str(tmp_path))
+    checks = []
+    real = compiled._check_against_vm
+    monkeypatch.setattr(compiled, "_check_against_vm", lambda *a: checks.append(1) or real(*a))
+    fn = ca.Function("h", [X, Y], [ca.sin(X) * Y, ca.vertcat(ca.sum1(X), Y)])
+    CompiledFunction(fn, "jit")
+    CompiledFunction(fn, "jit")  # the same Function and file: no second check
+    assert len(checks) == 1
+    (library,) = tmp_path.glob("*.so")
+    library.write_bytes(library.read_bytes() + b"\0")  # changed on disk: checked afresh
+    CompiledFunction(fn, "jit")
+    assert len(checks) == 2

@@ -241,7 +241,13 @@ def compile_native(
         if compiler is None:
             raise CompileError("no C compiler found (set $CC or install gcc)")
         native = _load_or_build(function, compiler, copy, driver, tuple(extra))
-        _check_against_vm(function, native.function, check_at, failure_expected)
+        key = _checked_key(function, native.library) if check_at is None else None
+        if key is None or _CHECKED.get(key) is not function:
+            _check_against_vm(function, native.function, check_at, failure_expected)
+            if key is not None:
+                if len(_CHECKED) >= _CHECKED_SIZE:
+                    _CHECKED.pop(next(iter(_CHECKED)))
+                _CHECKED[key] = function
     except (CompileError, OSError, RuntimeError, subprocess.SubprocessError) as err:
         if mode is CompileMode.JIT:
             raise CompileError(f"cannot compile {function.name()}: {err}") from err
@@ -252,6 +258,24 @@ def compile_native(
         )
         return None
     return native
+
+
+# Libraries that passed the default check in this process, by (Function, file as it
+# was): filters sharing one step Function (SafetyFilter.with_bounds, one per study
+# rollout) load the same library again, and the check (two evaluations through CasADi
+# matrices) cost about as much as the load. The file's inode, size and mtime are in the
+# key, so a library changed on disk since is checked afresh; the Function is held so that
+# its id stays its own.
+_CHECKED: dict[tuple, ca.Function] = {}
+_CHECKED_SIZE = 64
+
+
+def _checked_key(function: ca.Function, library: Path) -> tuple | None:
+    try:
+        st = os.stat(library)
+    except OSError:
+        return None
+    return (id(function), str(library), st.st_ino, st.st_size, st.st_mtime_ns)
 
 
 def extra_flags(source: str) -> tuple[tuple[str, ...], tuple[str, ...]]:

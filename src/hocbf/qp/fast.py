@@ -20,6 +20,7 @@ Layout (DAQP's): ``blower <= [u; A u] <= bupper``, the first n entries the box.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
@@ -187,6 +188,7 @@ class PreparedQP:
         )
 
 
+@functools.cache
 def _prepare_function(n: int, k: int) -> ca.Function:
     """(A row-major, blower) -> (A scaled, blower scaled): row i and c_i divided by
     ``max(||a_i||_inf, ROW_NORM_FLOOR)`` (qp.problem.row_scales), the box part copied."""
@@ -197,6 +199,7 @@ def _prepare_function(n: int, k: int) -> ca.Function:
     return ca.Function("qp_prepare", [a_flat, lo], outputs)
 
 
+@functools.cache  # one per size: every prepared QP of that size shares its compiled code
 def _residual_function(n: int, k: int) -> ca.Function:
     """(u, scaled A row-major, scaled blower, bupper, H, f) -> [residual, data sum, box
     faults], and u clipped to the box.
