@@ -113,7 +113,9 @@ def available_solvers() -> list[str]:
 # mallocs work->sense), so one zero array per size can be shared across calls.
 _DAQP_SENSE: dict[int, np.ndarray] = {}
 _INF_ROWS: dict[int, np.ndarray] = {}
-_DAQP_INFEASIBLE = -1
+DAQP_INFEASIBLE = -1
+"""DAQP's exit flag for an infeasible QP."""
+_DAQP_INFEASIBLE = DAQP_INFEASIBLE
 # Exit flags from DAQP's constants.h; 2 (soft optimal) needs soft rows, which we never use.
 _DAQP_EXITFLAGS = {
     2: "soft optimal",

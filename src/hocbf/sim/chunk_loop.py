@@ -13,7 +13,13 @@ and frees it at every call (allocations and timers, about a fifth of the step). 
 solve is a cold start (working set and factor reset), as the conic's fresh setup is; the
 library's ``hocbf_fn`` (the step with the conic) is what the VM check compares, and the
 rollout checks the loop against the VM too. A step where DAQP does not report optimal is
-reported unverified (the conic's generated code would abort there).
+reported unverified (the conic's generated code would abort there), except a certified
+infeasible one: where DAQP reports infeasible and the step's QP has a closed-form least
+violation (``hocbf_lv``, :func:`hocbf.qp.measure.least_violation_function`: at most two
+rows, a finite box) that exceeds PRIMAL_TOL, the loop solves the relaxed QP of
+:func:`hocbf.qp.closest_least_violation` on the same workspace (primal_tol 1e-10) and
+``hocbf_post`` checks its point as that function does (Verdict.FALLBACK, the loop goes
+on); anything else there still goes to Python.
 """
 
 from __future__ import annotations
@@ -69,10 +75,39 @@ _QP_TEMPLATE = """
 #include <string.h>
 #include <daqp/utils.h> /* update_ldp */
 
+/* One cold DAQP solve of the workspace's problem with rows A (k, nq), bounds bls <= [z;
+   A z] <= bus (the arrays the workspace points at, filled by the caller): a switched-off
+   zero row gets a non-zero coefficient (DAQP would normalise it by 0), the working set
+   and factor are reset, and DAQP's data updated. Returns update_ldp's flag (< 0: failed);
+   the outcome is in result. */
+static int solve_cold(DAQPWorkspace* work, DAQPResult* result, double* A, const double* bls,
+                      const double* bus, int* sense, int nq, int k) {
+  int c, i, flag;
+  for (c = 0; c < k; ++c) {
+    int zero = bls[nq + c] == -INFINITY && bus[nq + c] == INFINITY;
+    for (i = 0; i < nq && zero; ++i) zero = A[c * nq + i] == 0.0;
+    if (zero) A[c * nq] = 1.0;
+  }
+  memset(sense, 0, sizeof(int) * (nq + k));
+  reset_daqp_workspace(work);
+  if (work->Rinv == 0 && work->RinvD != 0) { /* always start from the full factor */
+    work->Rinv = work->RinvD;
+    work->RinvD = 0;
+  }
+  flag = update_ldp(UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, work);
+  if (flag < 0) return flag;
+  daqp_solve(result, work);
+  return flag;
+}
+
 /* hocbf rollout chunk with a filter: per step hocbf_pre -> DAQP -> hocbf_post, the rows
    as in the plain loop. One DAQP workspace per call, set up on a valid dummy problem
    with a non-diagonal H (so that DAQP keeps a full factor), then per step: the real data,
-   a cold start and update_ldp. Returns the number of rows written. */
+   a cold start and update_ldp. Returns the number of rows written.
+   With HOCBF_FALLBACK a QP DAQP calls infeasible gets the least-violation fallback here
+   when hocbf_lv certifies it (closed form): the relaxed rows, a second cold solve at
+   primal_tol 1e-10, and hocbf_post with fallback = 1 checks the point. */
+#define HOCBF_FALLBACK %(fallback)d
 CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* x0,
     const casadi_real* z0, const casadi_real* W, casadi_real* X, casadi_real* Z,
     casadi_real* OUT) {
@@ -88,6 +123,8 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   double bu[%(nq)d + %(k)d], use_qp, u_pass[%(q)d], flags[2], diag[%(d1)d];
   double H[%(nq)d * %(nq)d], A[%(nqk1)d], fs[%(nq)d], bls[%(nq)d + %(k)d];
   double bus[%(nq)d + %(k)d], zq[%(nq)d], lam[%(nq)d + %(k)d], setup_time = 0.0;
+  double fallback, s_lv, certified, A_unit[%(nqk1)d], bl_relaxed[%(nq)d + %(k)d];
+  double primal_tol;
   int sense[%(nq)d + %(k)d];
   DAQPProblem qp;
   DAQPWorkspace work;
@@ -99,6 +136,13 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   s_res = s_res > r2 ? s_res : r2;
   s_iw = s_iw > i2 ? s_iw : i2;
   s_w = s_w > w2 ? s_w : w2;
+#if HOCBF_FALLBACK
+  hocbf_lv_work(&a2, &r2, &i2, &w2);
+  s_arg = s_arg > a2 ? s_arg : a2;
+  s_res = s_res > r2 ? s_res : r2;
+  s_iw = s_iw > i2 ? s_iw : i2;
+  s_w = s_w > w2 ? s_w : w2;
+#endif
   memset(&qp, 0, sizeof qp);
   memset(&work, 0, sizeof work);
   memset(&result, 0, sizeof result);
@@ -124,6 +168,7 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   qp.blower = bls;
   qp.sense = sense;
   daqp_default_settings(&settings);
+  primal_tol = settings.primal_tol;
   work.settings = &settings;
   result.x = zq;
   result.lam = lam;
@@ -135,7 +180,7 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   }
   memcpy(H, hessian, sizeof H);
   {
-    const casadi_real* arg[s_arg > 14 ? s_arg : 14];
+    const casadi_real* arg[s_arg > 16 ? s_arg : 16];
     casadi_real* res[s_res > 11 ? s_res : 11];
     casadi_int iw[s_iw > 0 ? s_iw : 1];
     casadi_real w[s_w > 0 ? s_w : 1];
@@ -152,24 +197,32 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
       memcpy(A, At, sizeof A);
       memcpy(bls, bl, sizeof bls);
       memcpy(bus, bu, sizeof bus);
-      for (c = 0; c < k; ++c) { /* a switched-off zero row would be normalised by 0 */
-        int zero = bls[nq + c] == -INFINITY && bus[nq + c] == INFINITY;
-        for (i = 0; i < nq && zero; ++i) zero = A[c * nq + i] == 0.0;
-        if (zero) A[c * nq] = 1.0;
+      if (solve_cold(&work, &result, A, bls, bus, sense, nq, k) < 0) goto failed;
+      fallback = 0.0;
+      s_lv = 0.0;
+#if HOCBF_FALLBACK
+      if (result.exitflag == EXIT_INFEASIBLE && use_qp > 0.5 && flags[1] > 0.5) {
+        /* certified infeasible (closed form)? then the relaxed QP, as
+           qp.verify.closest_least_violation solves it */
+        arg[0] = At; arg[1] = bl; arg[2] = bu;
+        res[0] = &s_lv; res[1] = &certified; res[2] = A_unit; res[3] = bl_relaxed;
+        if (hocbf_lv(arg, res, iw, w, 0)) goto failed;
+        if (certified > 0.5) {
+          memcpy(A, A_unit, sizeof A);
+          memcpy(bls, bl_relaxed, sizeof bls);
+          settings.primal_tol = 1e-10;
+          flag = solve_cold(&work, &result, A, bls, bus, sense, nq, k);
+          settings.primal_tol = primal_tol;
+          if (flag < 0) goto failed;
+          if (result.exitflag > 0) fallback = 1.0; /* DAQP's optimal or soft optimal */
+        }
       }
-      memset(sense, 0, sizeof sense);
-      reset_daqp_workspace(&work);
-      if (work.Rinv == 0 && work.RinvD != 0) { /* always start from the full factor */
-        work.Rinv = work.RinvD;
-        work.RinvD = 0;
-      }
-      flag = update_ldp(UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, &work);
-      if (flag < 0) goto failed;
-      daqp_solve(&result, &work);
-      if (result.exitflag != EXIT_OPTIMAL) goto failed;
+#endif
+      if (fallback == 0.0 && result.exitflag != EXIT_OPTIMAL) goto failed;
       arg[0] = x; arg[1] = W + j * n_w; arg[2] = u_nom; arg[3] = f; arg[4] = At;
       arg[5] = bl; arg[6] = bu; arg[7] = &use_qp; arg[8] = u_pass; arg[9] = flags;
       arg[10] = diag; arg[11] = zq; arg[12] = lam + nq; arg[13] = lam;
+      arg[14] = &fallback; arg[15] = &s_lv;
       res[0] = X + j * n_x;
       res[1] = OUT + j * n_o;
       if (hocbf_post(arg, res, iw, w, 0)) goto failed;
@@ -185,7 +238,7 @@ done:
   work.settings = 0; /* ours, not DAQP's to free */
   free_daqp_workspace(&work);
   free_daqp_ldp(&work);
-  (void)n_u; (void)n_d;
+  (void)n_u; (void)n_d; (void)certified; (void)A_unit; (void)bl_relaxed;
   return j;
 }
 """
@@ -205,14 +258,16 @@ def qp_loop_source(
     hessian: np.ndarray,
     k: int,
     n_diag: int,
+    fallback: bool = False,
 ) -> str:
     """The C of ``hocbf_chunk`` calling ``hocbf_pre``, DAQP and ``hocbf_post`` (a filter's
-    step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics)."""
+    step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics;
+    ``fallback``: the library has ``hocbf_lv`` and certified-infeasible steps stay in C)."""
     nq = hessian.shape[0]
     values = dict(
         nx=sizes[0], nz=sizes[1], nw=sizes[2], no=sizes[3], verdict=verdict,
         unverified=unverified, q=q, d=n_diag, d1=max(1, n_diag), nq=nq, k=k,
-        nqk1=max(1, nq * k), hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
+        nqk1=max(1, nq * k), fallback=int(fallback), hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
     )  # fmt: skip
     return "\n#include <math.h>\n" + _QP_TEMPLATE % values
 

@@ -34,7 +34,14 @@ from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
-from hocbf.qp.measure import finite, verdict_function
+from hocbf.qp.measure import (
+    MAX_CLOSED_FORM_ROWS,
+    finite,
+    least_violation_function,
+    row_violation,
+    verdict_function,
+)
+from hocbf.qp.verify import PRIMAL_TOL
 from hocbf.sim.chunk_loop import LoopCall, loop_source, qp_loop_source
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.simulate import rk4_step_function
@@ -69,9 +76,13 @@ class Verdict(enum.IntEnum):
     NON_FINITE = 1  # the next state, u or u_nom is not finite
     NON_FINITE_QP = 2  # the step's QP data are not finite (the driver names the entry)
     UNVERIFIED_QP = 3  # the point fails the residual or the KKT check (infeasible, failed)
+    # certified infeasible in C (closed-form least violation) and the relaxed QP's point
+    # passed closest_least_violation's checks: trusted, kept unless on_infeasible="raise"
+    FALLBACK = 4
 
 
 REASONS = {
+    Verdict.FALLBACK: "unverified_qp",  # a fallback step handed to Python (raise policy)
     Verdict.NON_FINITE: "non_finite",
     Verdict.NON_FINITE_QP: "non_finite_qp",
     Verdict.UNVERIFIED_QP: "unverified_qp",
@@ -88,8 +99,10 @@ class CompiledStep:
             external when ``jit``. vm_function: the same graph in CasADi's virtual
             machine. Compiled chunks run as the C loop of :mod:`hocbf.sim.chunk_loop`.
         pre, post: the step's halves around the QP (None unfiltered), for the C loop:
-            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x)
-            -> (x_next, out).
+            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x,
+            fallback, s_lv) -> (x_next, out).
+        least_violation: for the C loop's certified-infeasible fallback (None when the QP
+            has no or more than 2 rows): :func:`hocbf.qp.measure.least_violation_function`.
         layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
             and with a filter use_qp, flags, residual, diag and post.
         step: the filter's :class:`FilterStep` (None unfiltered).
@@ -111,6 +124,7 @@ class CompiledStep:
     check_at: tuple[np.ndarray, ...] | None = None
     pre: ca.Function | None = None
     post: ca.Function | None = None
+    least_violation: ca.Function | None = None
     library: Path | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _chunks: dict[tuple, BufferedCall | LoopCall] = field(default_factory=dict)
@@ -175,7 +189,11 @@ class CompiledStep:
         (X, Z, OUT), _ = self.chunk(1)(x, z, w.reshape(1, -1))
         want = [np.asarray(v, dtype=float).ravel() for v in self.vm_function(x, z, w)]
         column = self.layout.slices["verdict"].start
-        if OUT[0, column] == want[2][column] == Verdict.UNVERIFIED_QP:
+        # the VM (CasADi's conic) hands every infeasible QP to Python; the C loop may
+        # compute the fallback itself (compared with the Python path by the tests)
+        if want[2][column] == Verdict.UNVERIFIED_QP and OUT[0, column] in (
+            Verdict.UNVERIFIED_QP, Verdict.FALLBACK
+        ):
             return
         for name, got, ref in (("state", X[0], want[0]), ("controller state", Z[0], want[1]),
                                ("outputs", OUT[0], want[2])):  # fmt: skip
@@ -197,8 +215,10 @@ class CompiledStep:
         else:
             step = self.step
             q, n_diag = self.pre.nnz_out(0), self.pre.nnz_out(10)
-            driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag)
-            extra = (self.pre, self.post)
+            lv = self.least_violation
+            driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
+                                    fallback=lv is not None)  # fmt: skip
+            extra = (self.pre, self.post) if lv is None else (self.pre, self.post, lv)
         return compile_native(
             fn, mode, check_at=self.check_at, failure_expected=daqp_fails, driver=driver,
             extra=extra,
@@ -376,6 +396,7 @@ def compile_step(
         bounds=None if safety_filter is None else safety_filter.bounds,
         pre=pre,
         post=post,
+        least_violation=_least_violation(step),
     )
     if mode is not CompileMode.VM:
         if check_at is None:
@@ -383,6 +404,13 @@ def compile_step(
         compiled.compile(mode, check_at)
     compiled.compile_s = time.perf_counter() - started
     return compiled
+
+
+def _least_violation(step: FilterStep | None) -> ca.Function | None:
+    """The closed-form least violation of the step's QP for the C loop, if it has one."""
+    if step is None or not 1 <= step.k <= MAX_CLOSED_FORM_ROWS:
+        return None
+    return least_violation_function(step.nz, step.k)
 
 
 def _default_inputs(compiled: CompiledStep) -> np.ndarray:
@@ -437,7 +465,8 @@ def _step_function(
                  ubx=bupper[:n_z])  # fmt: skip
     post, layout = _post_function(system, step, n, p, p_c, q, dt)
     qp = (u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag)
-    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"])
+    # the VM step never takes the C loop's fallback (fallback = 0): Python does it there
+    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"], 0.0, 0.0)
     fn = ca.Function("closed_loop_step", [x, z, w], [ca.densify(v) for v in (x_next, z_next, out)])
     return fn, layout, post
 
@@ -446,8 +475,16 @@ def _post_function(
     system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float
 ) -> tuple[ca.Function, Outputs]:
     """The step after the QP, in SX: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass,
-    flags, diag, z_qp, lam_a, lam_x) -> (x_next, out): the verdict, the clip, the post
-    diagnostics and RK4 (the VM graph calls it after the conic, the C loop after DAQP)."""
+    flags, diag, z_qp, lam_a, lam_x, fallback, s_lv) -> (x_next, out): the verdict, the
+    clip, the post diagnostics and RK4 (the VM graph calls it after the conic, the C loop
+    after DAQP).
+
+    ``fallback`` 1 says z_qp is the relaxed QP's point of a QP certified infeasible with
+    least violation ``s_lv`` (the C loop's fallback): then the checks of
+    qp.verify.closest_least_violation decide instead of the residual and KKT ones -- z_qp
+    in the box up to 1e-9 (then clipped) and its row violation s <= s_lv + PRIMAL_TOL
+    max(1, s_lv) -- giving Verdict.FALLBACK, else UNVERIFIED_QP (Python redoes the step).
+    The block ``least_violation`` holds [s_lv, s]."""
     n_z, k = step.nz, step.k
     x, w, u_nom = ca.SX.sym("x", n), ca.SX.sym("w", p), ca.SX.sym("u_nom", q)
     f, At = ca.SX.sym("f", n_z), ca.SX.sym("At", n_z, k)
@@ -455,6 +492,7 @@ def _post_function(
     use_qp, u_pass = ca.SX.sym("use_qp"), ca.SX.sym("u_pass", q)
     flags, diag = ca.SX.sym("flags", 2), ca.SX.sym("diag", step.function.nnz_out(8))
     z_qp, lam_a, lam_x = ca.SX.sym("z_qp", n_z), ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n_z)
+    fallback, s_lv = ca.SX.sym("fallback"), ca.SX.sym("s_lv")
     box = w[p_c : p_c + 4 * q]
     lo, hi = box[:q], box[q : 2 * q]
     t = w[p_c + 4 * q]
@@ -463,23 +501,35 @@ def _post_function(
     residual, verified = verdict_function(n_z, k, step.hessian)(
         f, At, blower, bupper, z_qp, lam_a, lam_x
     )
+    # The fallback point: clipped into the whole box (u and extra variables), as
+    # qp.verify._into_box does, after checking that it left the box by round-off only.
+    z_lo, z_hi = blower[:n_z], bupper[:n_z]
+    outside = ca.mmax(ca.vertcat(0.0, z_lo - z_qp, z_qp - z_hi))
+    z_clip = ca.fmin(ca.fmax(z_qp, z_lo), z_hi)
+    s_fb = row_violation(At.T, blower[n_z:], z_clip)
+    fb_ok = ca.logic_and(outside <= 1e-9, s_fb <= s_lv + PRIMAL_TOL * ca.fmax(1.0, s_lv))
     # A verified point is clipped into the box (removes round-off only), as the driver does.
     u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
     z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
+    z_post = ca.if_else(fallback, z_clip, z_post)
     post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
                               rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
     x_next = rk4_step_function(system)(x, u, dt)
     unverified = ca.logic_and(use_qp, verified < 0.5)
     code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
+    fb_code = ca.if_else(fb_ok, float(Verdict.FALLBACK), float(Verdict.UNVERIFIED_QP))
+    code = ca.if_else(ca.logic_and(fallback, use_qp), fb_code, code)
     code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
     code = ca.if_else(finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code)
     layout = Outputs()
     for name, expr in (
         ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp), ("flags", flags),
         ("residual", residual), ("diag", diag), ("post", post),
+        ("least_violation", ca.vertcat(s_lv, s_fb)),
     ):  # fmt: skip
         layout.add(name, expr)
-    inputs = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp, lam_a, lam_x]
+    inputs = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp, lam_a, lam_x,
+              fallback, s_lv]  # fmt: skip
     outputs = [ca.densify(x_next), ca.densify(layout.vector())]
     return ca.Function("hocbf_post", inputs, outputs), layout
 

@@ -31,7 +31,8 @@ from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import QPStatus
+from hocbf.qp import PRIMAL_TOL, QPStatus
+from hocbf.qp.backends import DAQP_INFEASIBLE, daqp_result
 from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict, compile_step
 from hocbf.sim.rollout_check import InfoTable
 from hocbf.sim.simulate import (
@@ -389,6 +390,12 @@ class _Run:
             "non_finite": 0,
             "after_python": 0,
         }
+        # the fallback steps the C loop computed; under on_infeasible="raise" (the
+        # rollout's or the filter's) such a step goes to Python, which raises
+        self.keep_fallback = policy is OnInfeasible.FALLBACK and (
+            safety_filter is None or safety_filter.on_infeasible is OnInfeasible.FALLBACK
+        )
+        self.compiled_fallbacks = 0
         self.error: Exception | None = None
         self.pending: str | None = None  # reason of a step left for the Python path
 
@@ -443,10 +450,12 @@ class _Run:
         out = OUT
         code, use_qp, residual = self._verdicts(out)
         trusted = code == Verdict.TRUSTED
+        if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
+            trusted |= code == Verdict.FALLBACK
         bad = np.flatnonzero(~trusted)
         j = int(bad[0]) if bad.size else L
         if j:
-            self._record_compiled(X[:j], out[:j], use_qp[:j], residual[:j])
+            self._record_compiled(X[:j], out[:j], use_qp[:j], residual[:j], code[:j])
             self.solve_s[self.k : self.k + j] = seconds / L
             self.k += j
             self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
@@ -476,7 +485,12 @@ class _Run:
         return code, use_qp, layout.take("residual", out)[:, 0]
 
     def _record_compiled(
-        self, X: np.ndarray, out: np.ndarray, use_qp: np.ndarray, residual: np.ndarray
+        self,
+        X: np.ndarray,
+        out: np.ndarray,
+        use_qp: np.ndarray,
+        residual: np.ndarray,
+        code: np.ndarray,
     ) -> None:
         k, j = self.k, X.shape[0]
         layout = self.compiled.layout
@@ -488,7 +502,9 @@ class _Run:
             self.status[k : k + j] = QPStatus.NOT_ACTIVE
             return
         overlap = layout.take("flags", out)[:, 0] > 0.5
+        fallback = code == Verdict.FALLBACK
         status = np.where(use_qp, QPStatus.OPTIMAL, QPStatus.NOT_ACTIVE)
+        status[fallback] = QPStatus.INFEASIBLE
         qp_status = status.copy()
         status[overlap] = QPStatus.OVERLAP
         self.status[k : k + j] = status
@@ -502,6 +518,16 @@ class _Run:
         columns["residual"] = np.where(use_qp, residual, np.nan)
         columns["fallback"] = np.zeros(j, dtype=bool)
         columns["worst_violation"] = np.zeros(j)
+        if fallback.any():  # what the Python path reports at these steps
+            self.compiled_fallbacks += int(fallback.sum())
+            s_lv, worst = layout.take("least_violation", out[fallback]).T
+            reasons = np.array(columns["solver_reason"])  # a copy (it may be broadcast)
+            reasons = reasons.astype(np.result_type(reasons, infeasible_reasons(s_lv[:1])))
+            reasons[fallback] = infeasible_reasons(s_lv)
+            columns["solver_reason"] = reasons
+            columns["residual"][fallback] = np.nan
+            columns["fallback"][fallback] = True
+            columns["worst_violation"][fallback] = worst
         present = np.ones(j, dtype=bool)
         for key, values in columns.items():
             self.info.put_rows(key, k, values, present)
@@ -549,10 +575,26 @@ class _Run:
             "build_s": self.compiled.compile_s,
             "python_steps": int(sum(self.python_reasons.values())),
             "python_reasons": dict(self.python_reasons),
+            "compiled_fallbacks": self.compiled_fallbacks,
         }
         info = self.info.finish()
         info["solve_s"] = self.solve_s
         return Trajectory(self.t, self.xs, self.us, self.u_noms, self.status, info, meta)
+
+
+# The text hocbf.qp.solve.verify writes for a certified-infeasible DAQP answer.
+_INFEASIBLE_PREFIX = (
+    f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; certified: every input in the box "
+    "violates some row by at least "
+)
+_INFEASIBLE_SUFFIX = f" (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
+
+
+def infeasible_reasons(s_lv: np.ndarray) -> np.ndarray:
+    """(m,) str: the solver_reason of certified-infeasible steps with least violations
+    s_lv (m,), formatted as qp.solve.verify formats one (``:.3e``), for a chunk at once."""
+    text = np.char.mod("%.3e", np.asarray(s_lv, dtype=float))
+    return np.char.add(np.char.add(_INFEASIBLE_PREFIX, text), _INFEASIBLE_SUFFIX)
 
 
 _RK4: dict[int, tuple[ControlAffineSystem, CompiledFunction, threading.Lock]] = {}
