@@ -267,7 +267,8 @@ def qp_loop_source(
     values = dict(
         nx=sizes[0], nz=sizes[1], nw=sizes[2], no=sizes[3], verdict=verdict,
         unverified=unverified, q=q, d=n_diag, d1=max(1, n_diag), nq=nq, k=k,
-        nqk1=max(1, nq * k), fallback=int(fallback), hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
+        nqk1=max(1, nq * k), fallback=int(fallback),
+        hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
     )  # fmt: skip
     return "\n#include <math.h>\n" + _QP_TEMPLATE % values
 

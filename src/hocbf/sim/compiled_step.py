@@ -192,7 +192,8 @@ class CompiledStep:
         # the VM (CasADi's conic) hands every infeasible QP to Python; the C loop may
         # compute the fallback itself (compared with the Python path by the tests)
         if want[2][column] == Verdict.UNVERIFIED_QP and OUT[0, column] in (
-            Verdict.UNVERIFIED_QP, Verdict.FALLBACK
+            Verdict.UNVERIFIED_QP,
+            Verdict.FALLBACK,
         ):
             return
         for name, got, ref in (("state", X[0], want[0]), ("controller state", Z[0], want[1]),
