@@ -17,7 +17,8 @@ reported unverified (the conic's generated code would abort there), except a cer
 infeasible one: where DAQP reports infeasible and the step's QP has a closed-form least
 violation (``hocbf_lv``, :func:`hocbf.qp.measure.least_violation_function`: at most two
 rows, a finite box) that exceeds PRIMAL_TOL, the loop solves the relaxed QP of
-:func:`hocbf.qp.closest_least_violation` on the same workspace (primal_tol 1e-10) and
+:func:`hocbf.qp.closest_least_violation` as that function does (``daqp_quadprog`` on a
+fresh problem at primal_tol 1e-10, as ``daqp.solve`` calls it) and
 ``hocbf_post`` checks its point as that function does (Verdict.FALLBACK, the loop goes
 on); anything else there still goes to Python.
 """
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from hocbf.core.compiled import SYMBOL
+from hocbf.qp.daqp_direct import relaxed_solver
 
 _TEMPLATE = """
 /* hocbf rollout chunk: `length` closed-loop steps, (x, z) carried from row to row of
@@ -100,12 +102,40 @@ static int solve_cold(DAQPWorkspace* work, DAQPResult* result, double* A, const 
   return flag;
 }
 
+/* The relaxed QP's solver: daqp_quadprog of the Python package's DAQP (the layouts of
+   its DAQPProblem and DAQPResult, version-checked and probed by hocbf.qp.daqp_direct;
+   zero padding covers later fields) and its settings at primal_tol 1e-10. Set once by
+   hocbf_set_relaxed before any chunk runs, only read afterwards; NULL: no fallback in C. */
+typedef struct {
+  int n, m, ms;
+  double *H, *f, *A, *bupper, *blower;
+  int* sense;
+  void* break_points;
+  int nh, problem_type;
+  char pad[256];
+} PackageProblem;
+typedef struct {
+  double *x, *lam;
+  double fval, soft_slack;
+  int exitflag, iter, nodes;
+  double solve_time, setup_time;
+  char pad[256];
+} PackageResult;
+typedef void (*package_quadprog)(PackageResult*, PackageProblem*, void*);
+static package_quadprog relaxed_solver = 0;
+static char relaxed_settings[1024];
+
+CASADI_SYMBOL_EXPORT void hocbf_set_relaxed(void* solver, const char* settings) {
+  memcpy(relaxed_settings, settings, sizeof relaxed_settings);
+  relaxed_solver = (package_quadprog)solver;
+}
+
 /* hocbf rollout chunk with a filter: per step hocbf_pre -> DAQP -> hocbf_post, the rows
    as in the plain loop. One DAQP workspace per call, set up on a valid dummy problem
    with a non-diagonal H (so that DAQP keeps a full factor), then per step: the real data,
    a cold start and update_ldp. Returns the number of rows written.
    With HOCBF_FALLBACK a QP DAQP calls infeasible gets the least-violation fallback here
-   when hocbf_lv certifies it (closed form): the relaxed rows, a second cold solve at
+   when hocbf_lv certifies it (closed form): the relaxed rows solved by daqp_quadprog at
    primal_tol 1e-10, and hocbf_post with fallback = 1 checks the point. */
 #define HOCBF_FALLBACK %(fallback)d
 CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* x0,
@@ -124,7 +154,8 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   double H[%(nq)d * %(nq)d], A[%(nqk1)d], fs[%(nq)d], bls[%(nq)d + %(k)d];
   double bus[%(nq)d + %(k)d], zq[%(nq)d], lam[%(nq)d + %(k)d], setup_time = 0.0;
   double fallback, s_lv, certified, A_unit[%(nqk1)d], bl_relaxed[%(nq)d + %(k)d];
-  double primal_tol;
+  double H_relaxed[%(nq)d * %(nq)d];
+  int sense_relaxed[%(nq)d + %(k)d];
   int sense[%(nq)d + %(k)d];
   DAQPProblem qp;
   DAQPWorkspace work;
@@ -168,7 +199,6 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   qp.blower = bls;
   qp.sense = sense;
   daqp_default_settings(&settings);
-  primal_tol = settings.primal_tol;
   work.settings = &settings;
   result.x = zq;
   result.lam = lam;
@@ -207,14 +237,29 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
         arg[0] = At; arg[1] = bl; arg[2] = bu;
         res[0] = &s_lv; res[1] = &certified; res[2] = A_unit; res[3] = bl_relaxed;
         if (hocbf_lv(arg, res, iw, w, 0)) goto failed;
-        if (certified > 0.5) {
-          memcpy(A, A_unit, sizeof A);
-          memcpy(bls, bl_relaxed, sizeof bls);
-          settings.primal_tol = 1e-10;
-          flag = solve_cold(&work, &result, A, bls, bus, sense, nq, k);
-          settings.primal_tol = primal_tol;
-          if (flag < 0) goto failed;
-          if (result.exitflag > 0) fallback = 1.0; /* DAQP's optimal or soft optimal */
+        if (certified > 0.5 && relaxed_solver != 0) {
+          /* the Python package's daqp_quadprog (hocbf_set_relaxed), the very DAQP that
+             qp.verify calls: the relaxed set is often a sliver of width ~1e-9, where
+             CasADi's (older) DAQP and it can disagree on feasibility */
+          PackageProblem relaxed;
+          PackageResult answer;
+          memset(&relaxed, 0, sizeof relaxed);
+          memset(&answer, 0, sizeof answer);
+          memcpy(H_relaxed, hessian, sizeof H_relaxed);
+          memset(sense_relaxed, 0, sizeof sense_relaxed);
+          relaxed.n = nq;
+          relaxed.m = m;
+          relaxed.ms = nq;
+          relaxed.H = H_relaxed;
+          relaxed.f = f;
+          relaxed.A = A_unit;
+          relaxed.bupper = bu;
+          relaxed.blower = bl_relaxed;
+          relaxed.sense = sense_relaxed;
+          answer.x = zq;
+          answer.lam = lam;
+          relaxed_solver(&answer, &relaxed, relaxed_settings);
+          if (answer.exitflag > 0) fallback = 1.0; /* DAQP's optimal or soft optimal */
         }
       }
 #endif
@@ -238,7 +283,8 @@ done:
   work.settings = 0; /* ours, not DAQP's to free */
   free_daqp_workspace(&work);
   free_daqp_ldp(&work);
-  (void)n_u; (void)n_d; (void)certified; (void)A_unit; (void)bl_relaxed;
+  (void)n_u; (void)n_d; (void)certified; (void)A_unit; (void)bl_relaxed; (void)H_relaxed;
+  (void)sense_relaxed;
   return j;
 }
 """
@@ -283,6 +329,13 @@ class LoopCall:
 
     def __init__(self, library: Path, sizes: tuple[int, int, int, int]):
         self._lib = ctypes.CDLL(str(library))
+        setter = getattr(self._lib, "hocbf_set_relaxed", None)
+        relaxed = relaxed_solver() if setter is not None else None
+        if relaxed is not None:  # else the loop hands certified-infeasible steps to Python
+            setter.restype = None
+            setter.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            setter(relaxed[0], ctypes.addressof(relaxed[1]))
+        self.fallback = relaxed is not None
         fn = self._lib.hocbf_chunk
         fn.restype = ctypes.c_longlong
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
