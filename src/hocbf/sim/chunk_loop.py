@@ -329,13 +329,17 @@ class LoopCall:
 
     def __init__(self, library: Path, sizes: tuple[int, int, int, int]):
         self._lib = ctypes.CDLL(str(library))
+        # the relaxed QP's solver lives in the library's static memory, shared by every
+        # load of the file in this process (the same value each time); without it the
+        # loop hands certified-infeasible steps to Python
         setter = getattr(self._lib, "hocbf_set_relaxed", None)
         relaxed = relaxed_solver() if setter is not None else None
-        if relaxed is not None:  # else the loop hands certified-infeasible steps to Python
+        self.fallback = relaxed is not None
+        if setter is not None:
             setter.restype = None
             setter.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-            setter(relaxed[0], ctypes.addressof(relaxed[1]))
-        self.fallback = relaxed is not None
+            solver, settings = relaxed or (None, (ctypes.c_char * 1024)())
+            setter(solver, ctypes.addressof(settings))
         fn = self._lib.hocbf_chunk
         fn.restype = ctypes.c_longlong
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
