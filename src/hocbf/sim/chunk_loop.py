@@ -271,7 +271,11 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
       res[0] = X + j * n_x;
       res[1] = OUT + j * n_o;
       if (hocbf_post(arg, res, iw, w, 0)) goto failed;
-      if (OUT[j * n_o + verdict] != 0) { ++j; goto done; }
+      /* a fallback step (Verdict.FALLBACK) is trusted: the chunk goes on */
+      if (OUT[j * n_o + verdict] != 0 && OUT[j * n_o + verdict] != %(fallback_code)d) {
+        ++j;
+        goto done;
+      }
     }
   }
   goto done;
@@ -305,15 +309,17 @@ def qp_loop_source(
     k: int,
     n_diag: int,
     fallback: bool = False,
+    fallback_code: int = -1,
 ) -> str:
     """The C of ``hocbf_chunk`` calling ``hocbf_pre``, DAQP and ``hocbf_post`` (a filter's
     step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics;
-    ``fallback``: the library has ``hocbf_lv`` and certified-infeasible steps stay in C)."""
+    ``fallback``: the library has ``hocbf_lv`` and certified-infeasible steps stay in C,
+    their verdict ``fallback_code`` not stopping the loop)."""
     nq = hessian.shape[0]
     values = dict(
         nx=sizes[0], nz=sizes[1], nw=sizes[2], no=sizes[3], verdict=verdict,
         unverified=unverified, q=q, d=n_diag, d1=max(1, n_diag), nq=nq, k=k,
-        nqk1=max(1, nq * k), fallback=int(fallback),
+        nqk1=max(1, nq * k), fallback=int(fallback), fallback_code=fallback_code,
         hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
     )  # fmt: skip
     return "\n#include <math.h>\n" + _QP_TEMPLATE % values

@@ -217,8 +217,10 @@ class CompiledStep:
             step = self.step
             q, n_diag = self.pre.nnz_out(0), self.pre.nnz_out(10)
             lv = self.least_violation
-            driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
-                                    fallback=lv is not None)  # fmt: skip
+            driver = qp_loop_source(
+                sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
+                fallback=lv is not None, fallback_code=int(Verdict.FALLBACK),
+            )  # fmt: skip
             extra = (self.pre, self.post) if lv is None else (self.pre, self.post, lv)
         return compile_native(
             fn, mode, check_at=self.check_at, failure_expected=daqp_fails, driver=driver,
