@@ -77,9 +77,9 @@ def test_stress_run_reports_the_same_certified_infeasible_steps():
     assert [k for k, s in enumerate(fast.status) if s is QPStatus.INFEASIBLE] == infeasible
     meta = fast.metadata["rollout"]
     reasons = meta["python_reasons"]
-    # every other step ran compiled, apart from the Python runs after an immediate failure
+    # every step ran compiled: the certified-infeasible ones through the C loop's fallback
     assert reasons["non_finite_qp"] == reasons["non_finite"] == 0
-    assert len(infeasible) <= meta["python_steps"] <= len(infeasible) + reasons["after_python"]
+    assert meta["compiled_fallbacks"] == len(infeasible) and meta["python_steps"] == 0
     np.testing.assert_array_equal(fast.info["fallback"], slow.info["fallback"])
 
 

@@ -142,7 +142,8 @@ class CompiledStep:
 
         The C loop is thread-safe (its state lives on the caller's stack and in a DAQP
         workspace of its own; the library's static memory belongs to ``hocbf_fn``'s conic
-        node, which only the VM check calls), so concurrent callers share one library.
+        node, which only the VM check calls, and to the relaxed solver, set at load with
+        the same values each time), so concurrent callers share one library.
         """
         vm = vm or not self.jit
         if not vm and batch != 1:
