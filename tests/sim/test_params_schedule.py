@@ -9,6 +9,7 @@ from hocbf import QPStatus, rollout, rollout_batch, simulate
 from hocbf.controllers import Compilable
 from hocbf.errors import ArgumentTypeError, DimensionError
 from hocbf.models import double_integrator
+from hocbf.sim import chunk_loop
 
 STATE_TOL = 1e-9
 GOAL = (2.0, 0.0)
@@ -58,14 +59,19 @@ def test_each_step_of_simulate_sees_the_params_of_its_own_time():
         np.testing.assert_array_equal(res.u, traj.u[k])
 
 
-def test_python_steps_of_rollout_use_the_params_of_their_step():
-    # |u| <= 0.3 cannot always brake in time: certified-infeasible steps go to Python
+@pytest.mark.parametrize("in_c", [False, True])
+def test_python_steps_of_rollout_use_the_params_of_their_step(in_c, monkeypatch):
+    # |u| <= 0.3 cannot always brake in time: certified-infeasible steps, in Python when
+    # the loop has no relaxed solver, else in C's fallback
+    if not in_c:
+        monkeypatch.setattr(chunk_loop, "relaxed_solver", lambda: None)
     system, ctrl, flt = loop(a_max=0.3)
     kwargs = dict(x0=[0.0, 0.0, 0.8, 0.0], dt=0.01, duration=2.0, params=centre)
     slow = simulate(system, ctrl, flt, **kwargs)
     fast = rollout(system, ctrl, flt, **kwargs)
     assert slow.count(QPStatus.INFEASIBLE) > 0
-    assert fast.metadata["rollout"]["python_steps"] > 0
+    meta = fast.metadata["rollout"]
+    assert (meta["compiled_fallbacks"] if in_c else meta["python_steps"]) > 0
     assert [s.name for s in fast.status] == [s.name for s in slow.status]
     assert np.abs(fast.x - slow.x).max() <= STATE_TOL
 
