@@ -19,8 +19,9 @@ violation (``hocbf_lv``, :func:`hocbf.qp.measure.least_violation_function`: at m
 rows, a finite box) that exceeds PRIMAL_TOL, the loop solves the relaxed QP of
 :func:`hocbf.qp.closest_least_violation` as that function does (``daqp_quadprog`` on a
 fresh problem at primal_tol 1e-10, as ``daqp.solve`` calls it) and
-``hocbf_post`` checks its point as that function does (Verdict.FALLBACK, the loop goes
-on); anything else there still goes to Python.
+``hocbf_post_fallback`` (``hocbf_post`` with the fallback's checks) checks its point as
+that function does (Verdict.FALLBACK, the loop goes on); anything else there still goes
+to Python.
 """
 
 from __future__ import annotations
@@ -136,7 +137,7 @@ CASADI_SYMBOL_EXPORT void hocbf_set_relaxed(void* solver, const char* settings) 
    a cold start and update_ldp. Returns the number of rows written.
    With HOCBF_FALLBACK a QP DAQP calls infeasible gets the least-violation fallback here
    when hocbf_lv certifies it (closed form): the relaxed rows solved by daqp_quadprog at
-   primal_tol 1e-10, and hocbf_post with fallback = 1 checks the point. */
+   primal_tol 1e-10, and hocbf_post_fallback checks the point (for hocbf_post). */
 #define HOCBF_FALLBACK %(fallback)d
 CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* x0,
     const casadi_real* z0, const casadi_real* W, casadi_real* X, casadi_real* Z,
@@ -169,6 +170,11 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   s_w = s_w > w2 ? s_w : w2;
 #if HOCBF_FALLBACK
   hocbf_lv_work(&a2, &r2, &i2, &w2);
+  s_arg = s_arg > a2 ? s_arg : a2;
+  s_res = s_res > r2 ? s_res : r2;
+  s_iw = s_iw > i2 ? s_iw : i2;
+  s_w = s_w > w2 ? s_w : w2;
+  hocbf_post_fallback_work(&a2, &r2, &i2, &w2);
   s_arg = s_arg > a2 ? s_arg : a2;
   s_res = s_res > r2 ? s_res : r2;
   s_iw = s_iw > i2 ? s_iw : i2;
@@ -210,7 +216,7 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   }
   memcpy(H, hessian, sizeof H);
   {
-    const casadi_real* arg[s_arg > 16 ? s_arg : 16];
+    const casadi_real* arg[s_arg > 14 ? s_arg : 14];
     casadi_real* res[s_res > 11 ? s_res : 11];
     casadi_int iw[s_iw > 0 ? s_iw : 1];
     casadi_real w[s_w > 0 ? s_w : 1];
@@ -267,10 +273,18 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
       arg[0] = x; arg[1] = W + j * n_w; arg[2] = u_nom; arg[3] = f; arg[4] = At;
       arg[5] = bl; arg[6] = bu; arg[7] = &use_qp; arg[8] = u_pass; arg[9] = flags;
       arg[10] = diag; arg[11] = zq; arg[12] = lam + nq; arg[13] = lam;
-      arg[14] = &fallback; arg[15] = &s_lv;
       res[0] = X + j * n_x;
       res[1] = OUT + j * n_o;
+#if HOCBF_FALLBACK
+      if (fallback != 0.0) { /* the relaxed point, checked as closest_least_violation does */
+        arg[12] = &s_lv;
+        if (hocbf_post_fallback(arg, res, iw, w, 0)) goto failed;
+      } else if (hocbf_post(arg, res, iw, w, 0)) {
+        goto failed;
+      }
+#else
       if (hocbf_post(arg, res, iw, w, 0)) goto failed;
+#endif
       /* a fallback step (Verdict.FALLBACK) is trusted: the chunk goes on */
       if (OUT[j * n_o + verdict] != 0 && OUT[j * n_o + verdict] != %(fallback_code)d) {
         ++j;

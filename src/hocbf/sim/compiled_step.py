@@ -99,8 +99,9 @@ class CompiledStep:
             external when ``jit``. vm_function: the same graph in CasADi's virtual
             machine. Compiled chunks run as the C loop of :mod:`hocbf.sim.chunk_loop`.
         pre, post: the step's halves around the QP (None unfiltered), for the C loop:
-            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x,
-            fallback, s_lv) -> (x_next, out).
+            (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x)
+            -> (x_next, out). post_fallback: ``post`` at a certified-infeasible step, with
+            s_lv in place of the multipliers (see :func:`_post_function`).
         least_violation: for the C loop's certified-infeasible fallback (None when the QP
             has no or more than 2 rows): :func:`hocbf.qp.measure.least_violation_function`.
         layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
@@ -124,6 +125,7 @@ class CompiledStep:
     check_at: tuple[np.ndarray, ...] | None = None
     pre: ca.Function | None = None
     post: ca.Function | None = None
+    post_fallback: ca.Function | None = None
     least_violation: ca.Function | None = None
     library: Path | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -222,7 +224,9 @@ class CompiledStep:
                 sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
                 fallback=lv is not None, fallback_code=int(Verdict.FALLBACK),
             )  # fmt: skip
-            extra = (self.pre, self.post) if lv is None else (self.pre, self.post, lv)
+            extra = (self.pre, self.post)
+            if lv is not None:
+                extra += (lv, self.post_fallback)
         return compile_native(
             fn, mode, check_at=self.check_at, failure_expected=daqp_fails, driver=driver,
             extra=extra,
@@ -383,7 +387,8 @@ def compile_step(
             [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag],
         )
     args = (system, terms, step, n, nz, w_all.numel(), p_c, q, dt)
-    vm_function, layout, post = _step_function(*args)
+    vm_function, layout, halves = _step_function(*args)
+    post, post_fallback = halves or (None, None)
     pre = None
     if step is not None:  # the step's first half for the C loop, every output dense
         symbols = terms.sx_in()
@@ -400,6 +405,7 @@ def compile_step(
         bounds=None if safety_filter is None else safety_filter.bounds,
         pre=pre,
         post=post,
+        post_fallback=post_fallback,
         least_violation=_least_violation(step),
     )
     if mode is not CompileMode.VM:
@@ -436,7 +442,7 @@ def _step_function(
     p_c: int,
     q: int,
     dt: float,
-) -> tuple[ca.Function, Outputs, ca.Function | None]:
+) -> tuple[ca.Function, Outputs, tuple[ca.Function, ca.Function] | None]:
     """The MX step (SX terms, the DAQP conic, then :func:`_post_function`: the verdict,
     the clip and RK4), its layout and its post Function (None unfiltered)."""
     x, z, w = ca.MX.sym("x", n), ca.MX.sym("z", nz), ca.MX.sym("w", p)
@@ -467,28 +473,29 @@ def _step_function(
     h = ca.DM(ca.diag(ca.DM(np.diag(H)))) if diagonal else ca.DM(H)
     sol = solver(h=h, g=f, a=At.T, lba=blower[n_z:], uba=ca.inf, lbx=blower[:n_z],
                  ubx=bupper[:n_z])  # fmt: skip
-    post, layout = _post_function(system, step, n, p, p_c, q, dt)
+    post, post_fallback, layout = _post_function(system, step, n, p, p_c, q, dt)
     qp = (u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag)
-    # the VM step never takes the C loop's fallback (fallback = 0): Python does it there
-    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"], 0.0, 0.0)
+    x_next, out = post(x, w, *qp, sol["x"], sol["lam_a"], sol["lam_x"])
     fn = ca.Function("closed_loop_step", [x, z, w], [ca.densify(v) for v in (x_next, z_next, out)])
-    return fn, layout, post
+    return fn, layout, (post, post_fallback)
 
 
 def _post_function(
     system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float
-) -> tuple[ca.Function, Outputs]:
-    """The step after the QP, in SX: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass,
-    flags, diag, z_qp, lam_a, lam_x, fallback, s_lv) -> (x_next, out): the verdict, the
-    clip, the post diagnostics and RK4 (the VM graph calls it after the conic, the C loop
-    after DAQP).
+) -> tuple[ca.Function, ca.Function, Outputs]:
+    """The step after the QP, in SX, and its fallback form, with one layout.
 
-    ``fallback`` 1 says z_qp is the relaxed QP's point of a QP certified infeasible with
-    least violation ``s_lv`` (the C loop's fallback): then the checks of
-    qp.verify.closest_least_violation decide instead of the residual and KKT ones -- z_qp
-    in the box up to 1e-9 (then clipped) and its row violation s <= s_lv + PRIMAL_TOL
-    max(1, s_lv) -- giving Verdict.FALLBACK, else UNVERIFIED_QP (Python redoes the step).
-    The block ``least_violation`` holds [s_lv, s]."""
+    ``hocbf_post``: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp,
+    lam_a, lam_x) -> (x_next, out): the verdict, the clip, the post diagnostics and RK4
+    (the VM graph calls it after the conic, the C loop after DAQP).
+
+    ``hocbf_post_fallback``: the same inputs with ``s_lv`` in place of the multipliers,
+    for a QP certified infeasible with least violation s_lv whose relaxed QP gave z_qp
+    (the C loop's fallback): the checks of qp.verify.closest_least_violation decide --
+    z_qp in the box up to 1e-9 (then clipped) and its row violation s <= s_lv +
+    PRIMAL_TOL max(1, s_lv) -- giving Verdict.FALLBACK, else UNVERIFIED_QP (Python redoes
+    the step). The block ``least_violation`` holds [s_lv, s] there, zeros otherwise.
+    """
     n_z, k = step.nz, step.k
     x, w, u_nom = ca.SX.sym("x", n), ca.SX.sym("w", p), ca.SX.sym("u_nom", q)
     f, At = ca.SX.sym("f", n_z), ca.SX.sym("At", n_z, k)
@@ -496,15 +503,41 @@ def _post_function(
     use_qp, u_pass = ca.SX.sym("use_qp"), ca.SX.sym("u_pass", q)
     flags, diag = ca.SX.sym("flags", 2), ca.SX.sym("diag", step.function.nnz_out(8))
     z_qp, lam_a, lam_x = ca.SX.sym("z_qp", n_z), ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n_z)
-    fallback, s_lv = ca.SX.sym("fallback"), ca.SX.sym("s_lv")
+    s_lv = ca.SX.sym("s_lv")
     box = w[p_c : p_c + 4 * q]
     lo, hi = box[:q], box[q : 2 * q]
     t = w[p_c + 4 * q]
     rest = w[p_c + 4 * q + 1 :]
+
+    def finish(u, z_post, code, residual, lv):
+        post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
+                                  rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
+        x_next = rk4_step_function(system)(x, u, dt)
+        code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
+        code = ca.if_else(
+            finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code
+        )
+        layout = Outputs()
+        for name, expr in (
+            ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp),
+            ("flags", flags), ("residual", residual), ("diag", diag), ("post", post),
+            ("least_violation", lv),
+        ):  # fmt: skip
+            layout.add(name, expr)
+        return [ca.densify(x_next), ca.densify(layout.vector())], layout
+
+    common = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp]
     # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
     residual, verified = verdict_function(n_z, k, step.hessian)(
         f, At, blower, bupper, z_qp, lam_a, lam_x
     )
+    # A verified point is clipped into the box (removes round-off only), as the driver does.
+    u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
+    z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
+    unverified = ca.logic_and(use_qp, verified < 0.5)
+    code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
+    outputs, layout = finish(u, z_post, code, residual, ca.SX.zeros(2))
+    post = ca.Function("hocbf_post", [*common, lam_a, lam_x], outputs)
     # The fallback point: clipped into the whole box (u and extra variables), as
     # qp.verify._into_box does, after checking that it left the box by round-off only.
     z_lo, z_hi = blower[:n_z], bupper[:n_z]
@@ -512,30 +545,11 @@ def _post_function(
     z_clip = ca.fmin(ca.fmax(z_qp, z_lo), z_hi)
     s_fb = row_violation(At.T, blower[n_z:], z_clip)
     fb_ok = ca.logic_and(outside <= 1e-9, s_fb <= s_lv + PRIMAL_TOL * ca.fmax(1.0, s_lv))
-    # A verified point is clipped into the box (removes round-off only), as the driver does.
-    u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
-    z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
-    z_post = ca.if_else(fallback, z_clip, z_post)
-    post = step.post_function(t, x, u_nom, *[box[i * q : (i + 1) * q] for i in range(4)],
-                              rest[: step.n_params], rest[step.n_params :], z_post)  # fmt: skip
-    x_next = rk4_step_function(system)(x, u, dt)
-    unverified = ca.logic_and(use_qp, verified < 0.5)
-    code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
-    fb_code = ca.if_else(fb_ok, float(Verdict.FALLBACK), float(Verdict.UNVERIFIED_QP))
-    code = ca.if_else(ca.logic_and(fallback, use_qp), fb_code, code)
-    code = ca.if_else(flags[1] < 0.5, float(Verdict.NON_FINITE_QP), code)
-    code = ca.if_else(finite(ca.vertcat(x_next, u, u_nom)) < 0.5, float(Verdict.NON_FINITE), code)
-    layout = Outputs()
-    for name, expr in (
-        ("u", u), ("u_nom", u_nom), ("verdict", code), ("use_qp", use_qp), ("flags", flags),
-        ("residual", residual), ("diag", diag), ("post", post),
-        ("least_violation", ca.vertcat(s_lv, s_fb)),
-    ):  # fmt: skip
-        layout.add(name, expr)
-    inputs = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp, lam_a, lam_x,
-              fallback, s_lv]  # fmt: skip
-    outputs = [ca.densify(x_next), ca.densify(layout.vector())]
-    return ca.Function("hocbf_post", inputs, outputs), layout
+    code = ca.if_else(fb_ok, float(Verdict.FALLBACK), float(Verdict.UNVERIFIED_QP))
+    u = ca.fmin(ca.fmax(z_clip[:q], lo), hi)
+    outputs, _ = finish(u, z_clip, code, ca.SX(np.nan), ca.vertcat(s_lv, s_fb))
+    fallback = ca.Function("hocbf_post_fallback", [*common, s_lv], outputs)
+    return post, fallback, layout
 
 
 def _closed_loop(x: ca.MX, z: ca.MX, w: ca.MX, x_next: ca.MX, z_next: ca.MX, layout: Outputs):
