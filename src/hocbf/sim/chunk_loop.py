@@ -13,7 +13,15 @@ and frees it at every call (allocations and timers, about a fifth of the step). 
 solve is a cold start (working set and factor reset), as the conic's fresh setup is; the
 library's ``hocbf_fn`` (the step with the conic) is what the VM check compares, and the
 rollout checks the loop against the VM too. A step where DAQP does not report optimal is
-reported unverified (the conic's generated code would abort there).
+reported unverified (the conic's generated code would abort there), except a certified
+infeasible one: where DAQP reports infeasible and the step's QP has a closed-form least
+violation (``hocbf_lv``, :func:`hocbf.qp.measure.least_violation_function`: at most two
+rows, a finite box) that exceeds PRIMAL_TOL, the loop solves the relaxed QP of
+:func:`hocbf.qp.closest_least_violation` as that function does (``daqp_quadprog`` on a
+fresh problem at primal_tol 1e-10, as ``daqp.solve`` calls it) and
+``hocbf_post_fallback`` (``hocbf_post`` with the fallback's checks) checks its point as
+that function does (Verdict.FALLBACK, the loop goes on); anything else there still goes
+to Python.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from hocbf.core.compiled import SYMBOL
+from hocbf.qp.daqp_direct import relaxed_solver
 
 _TEMPLATE = """
 /* hocbf rollout chunk: `length` closed-loop steps, (x, z) carried from row to row of
@@ -69,10 +78,67 @@ _QP_TEMPLATE = """
 #include <string.h>
 #include <daqp/utils.h> /* update_ldp */
 
+/* One cold DAQP solve of the workspace's problem with rows A (k, nq), bounds bls <= [z;
+   A z] <= bus (the arrays the workspace points at, filled by the caller): a switched-off
+   zero row gets a non-zero coefficient (DAQP would normalise it by 0), the working set
+   and factor are reset, and DAQP's data updated. Returns update_ldp's flag (< 0: failed);
+   the outcome is in result. */
+static int solve_cold(DAQPWorkspace* work, DAQPResult* result, double* A, const double* bls,
+                      const double* bus, int* sense, int nq, int k) {
+  int c, i, flag;
+  for (c = 0; c < k; ++c) {
+    int zero = bls[nq + c] == -INFINITY && bus[nq + c] == INFINITY;
+    for (i = 0; i < nq && zero; ++i) zero = A[c * nq + i] == 0.0;
+    if (zero) A[c * nq] = 1.0;
+  }
+  memset(sense, 0, sizeof(int) * (nq + k));
+  reset_daqp_workspace(work);
+  if (work->Rinv == 0 && work->RinvD != 0) { /* always start from the full factor */
+    work->Rinv = work->RinvD;
+    work->RinvD = 0;
+  }
+  flag = update_ldp(UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, work);
+  if (flag < 0) return flag;
+  daqp_solve(result, work);
+  return flag;
+}
+
+/* The relaxed QP's solver: daqp_quadprog of the Python package's DAQP (the layouts of
+   its DAQPProblem and DAQPResult, version-checked and probed by hocbf.qp.daqp_direct;
+   zero padding covers later fields) and its settings at primal_tol 1e-10. Set once by
+   hocbf_set_relaxed before any chunk runs, only read afterwards; NULL: no fallback in C. */
+typedef struct {
+  int n, m, ms;
+  double *H, *f, *A, *bupper, *blower;
+  int* sense;
+  void* break_points;
+  int nh, problem_type;
+  char pad[256];
+} PackageProblem;
+typedef struct {
+  double *x, *lam;
+  double fval, soft_slack;
+  int exitflag, iter, nodes;
+  double solve_time, setup_time;
+  char pad[256];
+} PackageResult;
+typedef void (*package_quadprog)(PackageResult*, PackageProblem*, void*);
+static package_quadprog relaxed_solver = 0;
+static char relaxed_settings[1024];
+
+CASADI_SYMBOL_EXPORT void hocbf_set_relaxed(void* solver, const char* settings) {
+  memcpy(relaxed_settings, settings, sizeof relaxed_settings);
+  relaxed_solver = (package_quadprog)solver;
+}
+
 /* hocbf rollout chunk with a filter: per step hocbf_pre -> DAQP -> hocbf_post, the rows
    as in the plain loop. One DAQP workspace per call, set up on a valid dummy problem
    with a non-diagonal H (so that DAQP keeps a full factor), then per step: the real data,
-   a cold start and update_ldp. Returns the number of rows written. */
+   a cold start and update_ldp. Returns the number of rows written.
+   With HOCBF_FALLBACK a QP DAQP calls infeasible gets the least-violation fallback here
+   when hocbf_lv certifies it (closed form): the relaxed rows solved by daqp_quadprog at
+   primal_tol 1e-10, and hocbf_post_fallback checks the point (for hocbf_post). */
+#define HOCBF_FALLBACK %(fallback)d
 CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* x0,
     const casadi_real* z0, const casadi_real* W, casadi_real* X, casadi_real* Z,
     casadi_real* OUT) {
@@ -88,6 +154,9 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   double bu[%(nq)d + %(k)d], use_qp, u_pass[%(q)d], flags[2], diag[%(d1)d];
   double H[%(nq)d * %(nq)d], A[%(nqk1)d], fs[%(nq)d], bls[%(nq)d + %(k)d];
   double bus[%(nq)d + %(k)d], zq[%(nq)d], lam[%(nq)d + %(k)d], setup_time = 0.0;
+  double fallback, s_lv, certified, A_unit[%(nqk1)d], bl_relaxed[%(nq)d + %(k)d];
+  double H_relaxed[%(nq)d * %(nq)d];
+  int sense_relaxed[%(nq)d + %(k)d];
   int sense[%(nq)d + %(k)d];
   DAQPProblem qp;
   DAQPWorkspace work;
@@ -99,6 +168,18 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
   s_res = s_res > r2 ? s_res : r2;
   s_iw = s_iw > i2 ? s_iw : i2;
   s_w = s_w > w2 ? s_w : w2;
+#if HOCBF_FALLBACK
+  hocbf_lv_work(&a2, &r2, &i2, &w2);
+  s_arg = s_arg > a2 ? s_arg : a2;
+  s_res = s_res > r2 ? s_res : r2;
+  s_iw = s_iw > i2 ? s_iw : i2;
+  s_w = s_w > w2 ? s_w : w2;
+  hocbf_post_fallback_work(&a2, &r2, &i2, &w2);
+  s_arg = s_arg > a2 ? s_arg : a2;
+  s_res = s_res > r2 ? s_res : r2;
+  s_iw = s_iw > i2 ? s_iw : i2;
+  s_w = s_w > w2 ? s_w : w2;
+#endif
   memset(&qp, 0, sizeof qp);
   memset(&work, 0, sizeof work);
   memset(&result, 0, sizeof result);
@@ -152,28 +233,63 @@ CASADI_SYMBOL_EXPORT long long hocbf_chunk(long long length, const casadi_real* 
       memcpy(A, At, sizeof A);
       memcpy(bls, bl, sizeof bls);
       memcpy(bus, bu, sizeof bus);
-      for (c = 0; c < k; ++c) { /* a switched-off zero row would be normalised by 0 */
-        int zero = bls[nq + c] == -INFINITY && bus[nq + c] == INFINITY;
-        for (i = 0; i < nq && zero; ++i) zero = A[c * nq + i] == 0.0;
-        if (zero) A[c * nq] = 1.0;
+      if (solve_cold(&work, &result, A, bls, bus, sense, nq, k) < 0) goto failed;
+      fallback = 0.0;
+      s_lv = 0.0;
+#if HOCBF_FALLBACK
+      if (result.exitflag == EXIT_INFEASIBLE && use_qp > 0.5 && flags[1] > 0.5) {
+        /* certified infeasible (closed form)? then the relaxed QP, as
+           qp.verify.closest_least_violation solves it */
+        arg[0] = At; arg[1] = bl; arg[2] = bu;
+        res[0] = &s_lv; res[1] = &certified; res[2] = A_unit; res[3] = bl_relaxed;
+        if (hocbf_lv(arg, res, iw, w, 0)) goto failed;
+        if (certified > 0.5 && relaxed_solver != 0) {
+          /* the Python package's daqp_quadprog (hocbf_set_relaxed), the very DAQP that
+             qp.verify calls: the relaxed set is often a sliver of width ~1e-9, where
+             CasADi's (older) DAQP and it can disagree on feasibility */
+          PackageProblem relaxed;
+          PackageResult answer;
+          memset(&relaxed, 0, sizeof relaxed);
+          memset(&answer, 0, sizeof answer);
+          memcpy(H_relaxed, hessian, sizeof H_relaxed);
+          memset(sense_relaxed, 0, sizeof sense_relaxed);
+          relaxed.n = nq;
+          relaxed.m = m;
+          relaxed.ms = nq;
+          relaxed.H = H_relaxed;
+          relaxed.f = f;
+          relaxed.A = A_unit;
+          relaxed.bupper = bu;
+          relaxed.blower = bl_relaxed;
+          relaxed.sense = sense_relaxed;
+          answer.x = zq;
+          answer.lam = lam;
+          relaxed_solver(&answer, &relaxed, relaxed_settings);
+          if (answer.exitflag > 0) fallback = 1.0; /* DAQP's optimal or soft optimal */
+        }
       }
-      memset(sense, 0, sizeof sense);
-      reset_daqp_workspace(&work);
-      if (work.Rinv == 0 && work.RinvD != 0) { /* always start from the full factor */
-        work.Rinv = work.RinvD;
-        work.RinvD = 0;
-      }
-      flag = update_ldp(UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, &work);
-      if (flag < 0) goto failed;
-      daqp_solve(&result, &work);
-      if (result.exitflag != EXIT_OPTIMAL) goto failed;
+#endif
+      if (fallback == 0.0 && result.exitflag != EXIT_OPTIMAL) goto failed;
       arg[0] = x; arg[1] = W + j * n_w; arg[2] = u_nom; arg[3] = f; arg[4] = At;
       arg[5] = bl; arg[6] = bu; arg[7] = &use_qp; arg[8] = u_pass; arg[9] = flags;
       arg[10] = diag; arg[11] = zq; arg[12] = lam + nq; arg[13] = lam;
       res[0] = X + j * n_x;
       res[1] = OUT + j * n_o;
+#if HOCBF_FALLBACK
+      if (fallback != 0.0) { /* the relaxed point, checked as closest_least_violation does */
+        arg[12] = &s_lv;
+        if (hocbf_post_fallback(arg, res, iw, w, 0)) goto failed;
+      } else if (hocbf_post(arg, res, iw, w, 0)) {
+        goto failed;
+      }
+#else
       if (hocbf_post(arg, res, iw, w, 0)) goto failed;
-      if (OUT[j * n_o + verdict] != 0) { ++j; goto done; }
+#endif
+      /* a fallback step (Verdict.FALLBACK) is trusted: the chunk goes on */
+      if (OUT[j * n_o + verdict] != 0 && OUT[j * n_o + verdict] != %(fallback_code)d) {
+        ++j;
+        goto done;
+      }
     }
   }
   goto done;
@@ -185,7 +301,8 @@ done:
   work.settings = 0; /* ours, not DAQP's to free */
   free_daqp_workspace(&work);
   free_daqp_ldp(&work);
-  (void)n_u; (void)n_d;
+  (void)n_u; (void)n_d; (void)certified; (void)A_unit; (void)bl_relaxed; (void)H_relaxed;
+  (void)sense_relaxed;
   return j;
 }
 """
@@ -205,14 +322,19 @@ def qp_loop_source(
     hessian: np.ndarray,
     k: int,
     n_diag: int,
+    fallback: bool = False,
+    fallback_code: int = -1,
 ) -> str:
     """The C of ``hocbf_chunk`` calling ``hocbf_pre``, DAQP and ``hocbf_post`` (a filter's
-    step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics)."""
+    step: QP over nq = len(hessian) variables with k rows, q inputs, n_diag diagnostics;
+    ``fallback``: the library has ``hocbf_lv`` and certified-infeasible steps stay in C,
+    their verdict ``fallback_code`` not stopping the loop)."""
     nq = hessian.shape[0]
     values = dict(
         nx=sizes[0], nz=sizes[1], nw=sizes[2], no=sizes[3], verdict=verdict,
         unverified=unverified, q=q, d=n_diag, d1=max(1, n_diag), nq=nq, k=k,
-        nqk1=max(1, nq * k), hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
+        nqk1=max(1, nq * k), fallback=int(fallback), fallback_code=fallback_code,
+        hessian=", ".join(repr(float(v)) for v in hessian.reshape(-1)),
     )  # fmt: skip
     return "\n#include <math.h>\n" + _QP_TEMPLATE % values
 
@@ -227,6 +349,17 @@ class LoopCall:
 
     def __init__(self, library: Path, sizes: tuple[int, int, int, int]):
         self._lib = ctypes.CDLL(str(library))
+        # the relaxed QP's solver lives in the library's static memory, shared by every
+        # load of the file in this process (the same value each time); without it the
+        # loop hands certified-infeasible steps to Python
+        setter = getattr(self._lib, "hocbf_set_relaxed", None)
+        relaxed = relaxed_solver() if setter is not None else None
+        self.fallback = relaxed is not None
+        if setter is not None:
+            setter.restype = None
+            setter.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            solver, settings = relaxed or (None, (ctypes.c_char * 1024)())
+            setter(solver, ctypes.addressof(settings))
         fn = self._lib.hocbf_chunk
         fn.restype = ctypes.c_longlong
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
