@@ -46,6 +46,12 @@ def solve_qp(qp: QP, solver: str = "daqp") -> QPSolution:
     return verify(qp, solve_raw(qp, solver), solver, checked=True)
 
 
+# The reason of a certified-infeasible answer: "<backend message>; " + prefix + the least
+# violation as ``:.3e`` + suffix (the compiled rollout writes the same text per chunk).
+CERTIFIED_PREFIX = "certified: every input in the box violates some row by at least "
+CERTIFIED_SUFFIX = f" (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
+
+
 def _bad_data(fault: str, solver: str, iterations: int | None) -> QPSolution:
     reason = f"QP data not finite, nothing solved or trusted: {fault}"
     return QPSolution(QPStatus.FAILED, None, math.nan, solver, reason, iterations)
@@ -74,10 +80,7 @@ def verify(qp: QP, raw: RawResult, solver: str, checked: bool = False) -> QPSolu
     if raw.flag is RawFlag.INFEASIBLE:
         least = min_worst_violation(qp, checked=True)
         if least > PRIMAL_TOL:
-            reason = (
-                f"{raw.message}; certified: every input in the box violates some row by at "
-                f"least {least:.3e} (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
-            )
+            reason = f"{raw.message}; {CERTIFIED_PREFIX}{least:.3e}{CERTIFIED_SUFFIX}"
             status = QPStatus.INFEASIBLE
         else:
             reason = (

@@ -31,8 +31,9 @@ from hocbf.errors import DimensionError, InfeasibleQPError, SimulationError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.filters.result import FilterResult, OnInfeasible
-from hocbf.qp import PRIMAL_TOL, QPStatus
+from hocbf.qp import QPStatus
 from hocbf.qp.backends import DAQP_INFEASIBLE, daqp_result
+from hocbf.qp.solve import CERTIFIED_PREFIX, CERTIFIED_SUFFIX
 from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict, compile_step
 from hocbf.sim.rollout_check import InfoTable
 from hocbf.sim.simulate import (
@@ -583,18 +584,14 @@ class _Run:
 
 
 # The text hocbf.qp.solve.verify writes for a certified-infeasible DAQP answer.
-_INFEASIBLE_PREFIX = (
-    f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; certified: every input in the box "
-    "violates some row by at least "
-)
-_INFEASIBLE_SUFFIX = f" (scaled) > PRIMAL_TOL = {PRIMAL_TOL:g}"
+_INFEASIBLE_PREFIX = f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; {CERTIFIED_PREFIX}"
 
 
 def infeasible_reasons(s_lv: np.ndarray) -> np.ndarray:
     """(m,) str: the solver_reason of certified-infeasible steps with least violations
     s_lv (m,), formatted as qp.solve.verify formats one (``:.3e``), for a chunk at once."""
     text = np.char.mod("%.3e", np.asarray(s_lv, dtype=float))
-    return np.char.add(np.char.add(_INFEASIBLE_PREFIX, text), _INFEASIBLE_SUFFIX)
+    return np.char.add(np.char.add(_INFEASIBLE_PREFIX, text), CERTIFIED_SUFFIX)
 
 
 _RK4: dict[int, tuple[ControlAffineSystem, CompiledFunction, threading.Lock]] = {}
