@@ -6,10 +6,10 @@ import io
 import numpy as np
 import pytest
 
+from hocbf.paper.arm_shared import SharedArmScenario
+from hocbf.paper.families import ARM, ArmStudyScenario, build_arm, defaults
 from hocbf.sim.rollout import rollout
 from hocbf.sim.simulate import simulate
-from hocbf.studies.arm_shared import SharedArmScenario
-from hocbf.studies.families import ARM, ArmStudyScenario, build_arm, defaults
 from hocbf.studies.rollout import measure
 
 # three obstacles on the sweep of the end effector, different boxes and weights

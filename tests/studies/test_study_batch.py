@@ -7,10 +7,10 @@ import pytest
 from study_cases import tiny
 
 from hocbf.errors import SimulationError, StudySpecError
+from hocbf.paper.families import FAMILIES
 from hocbf.studies import batch
 from hocbf.studies.batch import BatchTask, execute_batch
 from hocbf.studies.engine import Engine
-from hocbf.studies.families import FAMILIES
 from hocbf.studies.plan import plan_tasks, split_evenly
 from hocbf.studies.rollout import RolloutTask
 from hocbf.studies.run import pending_tasks, run_study

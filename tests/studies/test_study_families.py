@@ -2,7 +2,7 @@
 
 import pytest
 
-from hocbf.studies.families import defaults, get_family
+from hocbf.paper.families import defaults, get_family
 
 
 @pytest.mark.parametrize("family", ["arm", "point_mass"])

@@ -172,7 +172,7 @@ def test_a_malformed_family_is_refused_at_registration(family, message):
 
 
 def test_the_built_in_families_pass_the_registration_checks():
-    from hocbf.studies.families import FAMILIES
+    from hocbf.paper.families import FAMILIES
     from hocbf.studies.family import check_family
 
     for name, family in FAMILIES.items():

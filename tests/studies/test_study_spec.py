@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hocbf.errors import StudySpecError
-from hocbf.studies.families import ARM, FAMILIES, build_arm, defaults
+from hocbf.paper.families import ARM, FAMILIES, build_arm, defaults
 from hocbf.studies.parameters import Choice, Fixed, Normal, Uniform
 from hocbf.studies.spec import load_spec, parse_spec
 

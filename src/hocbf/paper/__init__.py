@@ -8,6 +8,9 @@ Not part of the core (``hocbf.core``, ``filters``, ``qp``, ``sim``), which never
 * :mod:`hocbf.paper.stress`, :mod:`hocbf.paper.authority`: ``hocbf stress`` sweeps;
   :mod:`hocbf.paper.theorem1`: Theorem 1 measured over sampled states;
 * :mod:`hocbf.paper.figures`: the paper's figures, from ``RunResult`` values;
+* :mod:`hocbf.paper.families`: the built-in study families ``arm`` and ``point_mass``
+  (users of :class:`hocbf.studies.Family`; the arm's filters on runtime parameters in
+  :mod:`hocbf.paper.arm_shared`);
 * :mod:`hocbf.paper.experiments`: scripts behind docs/findings.md
   (``python -m hocbf.paper.experiments.<name>``).
 """

@@ -9,7 +9,7 @@ A family is any system: :class:`Family` (the protocol, :mod:`hocbf.studies.famil
 :class:`Setup` (what its ``build`` returns), :class:`StudyResult` (what its ``measure``
 returns), :func:`register_family` (or the entry-point group ``hocbf.families``, or
 ``hocbf study --plugin MODULE``). The built-in ``arm`` and ``point_mass`` families
-(:mod:`hocbf.studies.families`) use the same protocol. See docs/studies.md.
+(:mod:`hocbf.paper.families`) use the same protocol. See docs/studies.md.
 """
 
 from hocbf.studies.family import Family, Setup

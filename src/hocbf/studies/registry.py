@@ -77,7 +77,7 @@ def register_family(name: str, family: Family, *, replace: bool = False) -> Fami
 
 def unregister_family(name: str) -> None:
     """Forget a registered family (e.g. in a notebook or a test); built-ins stay."""
-    from hocbf.studies.families import FAMILIES
+    from hocbf.paper.families import FAMILIES
 
     if name in FAMILIES:
         raise ValueError(f"the built-in family {name!r} cannot be unregistered")
@@ -161,7 +161,7 @@ def _load_entry_point(name: str) -> None:
 
 def _builtins() -> None:
     if "arm" not in _REGISTERED:
-        from hocbf.studies.families import FAMILIES
+        from hocbf.paper.families import FAMILIES
 
         for key, fam in FAMILIES.items():
             _REGISTERED.setdefault(key, fam)

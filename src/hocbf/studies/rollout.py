@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from hocbf.errors import HocbfError, NotCompilableError
+from hocbf.paper.families import as_study_result, start_margins  # noqa: F401 (re-export)
 from hocbf.paper.scenarios.run_result import RunResult, infeasible_steps
 from hocbf.qp import QPStatus
 from hocbf.studies.engine import Engine, build, run_one
-from hocbf.studies.families import as_study_result, start_margins  # noqa: F401 (re-export)
 from hocbf.studies.parameters import Number
 from hocbf.studies.registry import get_family
 from hocbf.studies.result import StudyResult

@@ -17,12 +17,12 @@ import numpy as np
 from hocbf.core.energy_barrier import EnergyBarrier
 from hocbf.filters.feasibility_filter import FeasibilityGuaranteedFilter
 from hocbf.filters.type2_filter import Type2Filter
+from hocbf.paper.arm_shared import SharedArmScenario
 from hocbf.paper.scenarios import arm, point_mass
 from hocbf.paper.scenarios.registry import OBSTACLE_1, OBSTACLE_2, get_scenario
 from hocbf.paper.scenarios.run_result import Obstacle, RunResult
 from hocbf.paper.scenarios.runner import measure as measure_arm
 from hocbf.sim.trajectory import Trajectory
-from hocbf.studies.arm_shared import SharedArmScenario
 from hocbf.studies.family import Family, Inputs
 from hocbf.studies.parameters import NON_NEGATIVE, POSITIVE, Domain, Parameter
 from hocbf.studies.result import StudyResult
@@ -100,7 +100,7 @@ def build_arm(inputs: Inputs) -> ArmStudyScenario | SharedArmScenario:
     """The arm scenario of ``inputs``; all defaults give the paper's case 2.
 
     With one obstacle its filters are the process's shared ones, on runtime parameters
-    (:mod:`hocbf.studies.arm_shared`); with two, each rollout builds its own."""
+    (:mod:`hocbf.paper.arm_shared`); with two, each rollout builds its own."""
     n = int(inputs["n_obstacles"])
     kind = SharedArmScenario if n == 1 else ArmStudyScenario
     return kind(
