@@ -184,6 +184,33 @@ def test_closed_form_feasibility_terms_equal_automatic_differentiation(form):
             np.testing.assert_allclose(np.asarray(q), np.asarray(p), rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("time_varying", [False, True])
+def test_closed_form_equals_automatic_differentiation_with_parameters_and_time(time_varying):
+    # b(t, x, p): the closed form must state L_f b (and d_t b) in b_D's own t and p
+    def h(*args):
+        t, x, p = (args if time_varying else (0.0, *args))
+        return ca.sin(x[0] - p[0] - 0.4 * t) + x[1] * x[2] * p[1] - 0.3
+
+    position = HOCBF(GRAVITY_SYSTEM, h, [Linear(2.0), Linear(1.0)], n_params=2,
+                     time_varying=time_varying)  # fmt: skip
+    ad = EnergyBarrier(position, alpha_e=lambda p: 1.0 + p[1] ** 2)
+    cf = EnergyBarrier(position, alpha_e=lambda p: 1.0 + p[1] ** 2, closed_form=True)
+
+    def terms(barrier):
+        f, src = barrier.feasibility, barrier.feasibility.source
+        inputs = [src.t, GRAVITY_SYSTEM.x, src.p, src.delta, *f.bound_symbols]
+        return ca.Function("t", inputs, [f.b_F_expr, f.Lf_b_F_expr + f.dt_b_F_expr, f.Lg_b_F_expr])
+
+    lo, hi = -np.array([5.0, 4.0, 3.0]), np.array([5.0, 4.0, 3.0])
+    rates = (np.array([0.1, 0.0, -0.2]), np.array([0.3, -0.1, 0.0]))  # a time-varying box
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        t, x, p = rng.uniform(0, 2), rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 2)
+        args = (t, x, p, 0.7, lo, hi, *rates)
+        for want, got in zip(terms(ad)(*args), terms(cf)(*args), strict=True):
+            np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-9)
+
+
 def _position_with_params(x, p):
     return ca.sin(x[0] - p[0]) + x[1] * x[2] - 0.3
 

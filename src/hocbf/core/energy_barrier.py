@@ -208,7 +208,11 @@ def _closed_form(energy: HOCBF, barrier: HOCBF, alpha_e: float | ca.SX) -> _Clos
     """a = L_g b_D^T = -B^T q', c = -(alpha_e L_f b + q'^T (G + D) + delta alpha(b_D))."""
     system: EulerLagrangeSystem = energy.system  # type: ignore[assignment]
     qd = system.qd
-    Lf_bD = alpha_e * system.lie_f(barrier.b_expr) + ca.dot(qd, system.G_expr + system.D_expr)
+    # d/dt b along the drift (with d_t b when time-varying), in b_D's own t and p symbols:
+    # the barrier's are other symbols, free in every Function of b_D's inputs
+    Lf_b = ca.substitute(barrier.lie_f(barrier.b_expr), ca.vertcat(barrier.t, barrier.p),
+                         ca.vertcat(energy.t, energy.p))  # fmt: skip
+    Lf_bD = alpha_e * Lf_b + ca.dot(qd, system.G_expr + system.D_expr)
     a = -ca.mtimes(system.B_expr.T, qd)
     c = -(Lf_bD + energy.delta[0] * energy.alphas[0](energy.b_expr))
     return _ClosedFormRow(energy, a, c)
