@@ -188,7 +188,7 @@ def test_closed_form_feasibility_terms_equal_automatic_differentiation(form):
 def test_closed_form_equals_automatic_differentiation_with_parameters_and_time(time_varying):
     # b(t, x, p): the closed form must state L_f b (and d_t b) in b_D's own t and p
     def h(*args):
-        t, x, p = (args if time_varying else (0.0, *args))
+        t, x, p = args if time_varying else (0.0, *args)
         return ca.sin(x[0] - p[0] - 0.4 * t) + x[1] * x[2] * p[1] - 0.3
 
     position = HOCBF(GRAVITY_SYSTEM, h, [Linear(2.0), Linear(1.0)], n_params=2,
