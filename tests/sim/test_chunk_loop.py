@@ -27,8 +27,8 @@ def _first_infeasible_chunk():
 
 
 def test_loop_stops_at_a_daqp_failure_and_reports_it_unverified_like_the_vm(monkeypatch):
-    # without the relaxed solver the loop hands a certified-infeasible step to Python
-    monkeypatch.setattr(chunk_loop, "relaxed_solver", lambda: None)
+    # without its fallback in C the loop hands a certified-infeasible step to Python
+    monkeypatch.setattr(chunk_loop, "FALLBACK_IN_C", False)
     sc, step, W, z0, slow, first = _first_infeasible_chunk()
     (X, _, OUT), _ = step.chunk(len(W))(sc.x0, z0, W)
     (X_vm, _, OUT_vm), _ = step.chunk(len(W), vm=True)(sc.x0[None], z0[None], W)
@@ -57,7 +57,7 @@ def test_batch_threads_share_one_library_and_take_turns_on_python_steps(monkeypa
     from hocbf import rollout, rollout_batch
 
     # no fallback in C: the certified-infeasible steps run in Python
-    monkeypatch.setattr(chunk_loop, "relaxed_solver", lambda: None)
+    monkeypatch.setattr(chunk_loop, "FALLBACK_IN_C", False)
     sc = get_scenario("stress_moving_start")  # every run has certified-infeasible steps
     flt, ctrl = sc.safety_filter("no_feasibility_constraint"), sc.controller()
     x0s = sc.x0 * np.array([[1.0] * 6, [1, 1, 1, 1.05, 1.05, 1.05], [1, 1, 1, 1.02, 1, 1]])

@@ -62,9 +62,9 @@ def test_each_step_of_simulate_sees_the_params_of_its_own_time():
 @pytest.mark.parametrize("in_c", [False, True])
 def test_python_steps_of_rollout_use_the_params_of_their_step(in_c, monkeypatch):
     # |u| <= 0.3 cannot always brake in time: certified-infeasible steps, in Python when
-    # the loop has no relaxed solver, else in C's fallback
+    # the C fallback is off, else in C
     if not in_c:
-        monkeypatch.setattr(chunk_loop, "relaxed_solver", lambda: None)
+        monkeypatch.setattr(chunk_loop, "FALLBACK_IN_C", False)
     system, ctrl, flt = loop(a_max=0.3)
     kwargs = dict(x0=[0.0, 0.0, 0.8, 0.0], dt=0.01, duration=2.0, params=centre)
     slow = simulate(system, ctrl, flt, **kwargs)

@@ -1,6 +1,6 @@
 """Certified-infeasible steps in the compiled rollout: the C loop's least-violation
 fallback against simulate's Python path (statuses, counts, reasons, x, u, violation), and
-the steps it must still hand to Python (a failed relaxed check, no package DAQP, raise)."""
+the steps it must still hand to Python (a failed check, the C fallback off, raise)."""
 
 import numpy as np
 import pytest
@@ -67,8 +67,8 @@ def test_failed_relaxed_check_hands_the_step_to_python(reference, monkeypatch):
     assert meta["python_steps"] >= 59
 
 
-def test_without_the_package_daqp_the_steps_go_to_python(reference, monkeypatch):
-    monkeypatch.setattr(chunk_loop, "relaxed_solver", lambda: None)
+def test_without_the_fallback_in_c_the_steps_go_to_python(reference, monkeypatch):
+    monkeypatch.setattr(chunk_loop, "FALLBACK_IN_C", False)
     hocbf.sim.rollout._CACHE.clear()
     traj = run(hocbf.rollout, compile="jit")
     assert_same_run(traj, reference)

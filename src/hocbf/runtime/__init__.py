@@ -5,7 +5,8 @@ infeasibility and the certified least-violation fallback of :mod:`hocbf.qp` in C
 
 The export copies it next to the generated filter (:mod:`hocbf.export.writer`) and
 compiles it against the one DAQP the export is built with; the rollout's chunk loop
-(:mod:`hocbf.sim.chunk_loop`) compiles it inline against the CasADi wheel's DAQP.
+(:mod:`hocbf.sim.chunk_loop`) compiles it inline against the CasADi wheel's DAQP (the
+export's default) and calls ``hocbf_step_outcome`` at every step, as the export does.
 """
 
 from __future__ import annotations

@@ -126,15 +126,8 @@ HOCBF_API int hocbf_daqp_cold(hocbf_daqp *d) {
 
 HOCBF_API int hocbf_solver_setup(hocbf_solver *s) {
     int nz = s->nz, k = s->k, n = nz + 1;
-    double *p = s->aux; /* NULL: the main problem only (no fallback: the chunk loop) */
+    double *p = s->aux;
     int *q = s->aux_int;
-    if (!p) {
-        s->main.n = nz;
-        s->main.k = k;
-        int flag = daqp_setup(&s->main, 0.0);
-        s->ready = flag >= 0;
-        return flag;
-    }
     hocbf_daqp *r = &s->relaxed, *l = &s->lp;
     r->n = nz;
     r->k = k;

@@ -6,7 +6,8 @@
  * DAQP set-up and cold solve (both DAQP update APIs), the verdict (qp.verify.residual
  * <= PRIMAL_TOL), the certificate of infeasibility and the certified least-violation
  * fallback (qp.verify.closest_least_violation). Compiled by the export (copied next to
- * <name>.c) and by nothing else at run time; sizes are run-time arguments.
+ * <name>.c) and by the rollout's chunk loop (hocbf.sim.chunk_loop, inline); sizes are
+ * run-time arguments.
  *
  * Define HOCBF_DAQP_NEW_API 1 for DAQP >= 0.6 (daqp_update_ldp), 0 for update_ldp.
  */
@@ -87,8 +88,7 @@ HOCBF_API double hocbf_residual(int nz, int k, const double *At, const double *b
                       const double *bupper, const double *z);
 
 /* Set up the three DAQP problems on valid dummy data (a non-diagonal H, so that DAQP
- * keeps a full factor): nz, k, the main buffers and aux, aux_int set by the caller
- * (aux NULL: the main problem only, for hocbf_cold_solve without hocbf_step_outcome).
+ * keeps a full factor): nz, k, the main buffers and aux, aux_int set by the caller.
  * Returns setup_daqp's flag (< 0: failed). */
 HOCBF_API int hocbf_solver_setup(hocbf_solver *s);
 

@@ -33,13 +33,7 @@ from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
-from hocbf.qp.measure import (
-    MAX_CLOSED_FORM_ROWS,
-    finite,
-    least_violation_function,
-    row_violation,
-    verdict_function,
-)
+from hocbf.qp.measure import finite, row_violation, verdict_function
 from hocbf.qp.verify import PRIMAL_TOL
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.plant import rk4_step_function
@@ -157,7 +151,6 @@ def compile_step(
         pre=pre,
         post=post,
         post_fallback=post_fallback,
-        least_violation=_least_violation(step),
         sizes=(n, nz, p_all, layout.size),
     )
     if mode is not CompileMode.VM:
@@ -166,13 +159,6 @@ def compile_step(
         compiled.compile(mode, check_at)
     compiled.compile_s = time.perf_counter() - started
     return compiled
-
-
-def _least_violation(step: FilterStep | None) -> ca.Function | None:
-    """The closed-form least violation of the step's QP for the C loop, if it has one."""
-    if step is None or not 1 <= step.k <= MAX_CLOSED_FORM_ROWS:
-        return None
-    return least_violation_function(step.nz, step.k)
 
 
 def _default_inputs(compiled: CompiledStep) -> np.ndarray:
@@ -194,8 +180,8 @@ def post_functions(
     (the VM graph calls it after the conic, the C loop after DAQP).
 
     ``hocbf_post_fallback``: the same inputs with ``s_lv`` in place of the multipliers,
-    for a QP certified infeasible with least violation s_lv whose relaxed QP gave z_qp
-    (the C loop's fallback): the checks of qp.verify.closest_least_violation decide --
+    for a QP certified infeasible with least violation s_lv whose fallback point is z_qp
+    (the C loop's, :mod:`hocbf.runtime`): the checks of qp.verify.closest_least_violation decide --
     z_qp in the box up to 1e-9 (then clipped) and its row violation s <= s_lv +
     PRIMAL_TOL max(1, s_lv) -- giving Verdict.FALLBACK, else UNVERIFIED_QP (Python redoes
     the step). The block ``least_violation`` holds [s_lv, s] there, zeros otherwise.

@@ -62,9 +62,7 @@ class CompiledStep:
             (x, z, w) -> the ``terms`` outputs, and (x, w, QP data, z_qp, lam_a, lam_x)
             -> (x_next, out). post_fallback: ``post`` at a certified-infeasible step, with
             s_lv in place of the multipliers (see
-            :func:`post_functions`).
-        least_violation: for the C loop's certified-infeasible fallback (None when the QP
-            has no or more than 2 rows): :func:`hocbf.qp.measure.least_violation_function`.
+            :func:`~hocbf.sim.compiled_step.post_functions`).
         layout: names of the blocks of ``out``: u, u_nom, verdict (:class:`Verdict`),
             and with a filter use_qp, flags, residual, diag and post.
         step: the filter's :class:`FilterStep` (None unfiltered).
@@ -88,7 +86,6 @@ class CompiledStep:
     pre: ca.Function | None = None
     post: ca.Function | None = None
     post_fallback: ca.Function | None = None
-    least_violation: ca.Function | None = None
     library: Path | None = None
     sizes: tuple[int, int, int, int] = (0, 0, 0, 0)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -110,10 +107,10 @@ class CompiledStep:
         (the state after it, for X and Z). The C loop returns only the rows up to the
         first untrusted step. ``vm`` selects the virtual-machine step.
 
-        The C loop is thread-safe (its state lives on the caller's stack and in a DAQP
-        workspace of its own; the library's static memory belongs to ``hocbf_fn``'s conic
-        node, which only the VM check calls, and to the relaxed solver, set at load with
-        the same values each time), so concurrent callers share one library.
+        The C loop is thread-safe (its state lives on the caller's stack and in DAQP
+        workspaces of its own; the library's static memory belongs to ``hocbf_fn``'s
+        conic node, which only the VM check calls), so concurrent callers share one
+        library.
         """
         vm = vm or not self.jit
         if not vm and batch != 1:
@@ -173,7 +170,8 @@ class CompiledStep:
         """The chunk loop and the Functions it calls, compiled into one library.
 
         Unfiltered, the loop calls the step itself (checked against the VM here). With a
-        filter it calls ``hocbf_pre``, DAQP and ``hocbf_post``: ``pre`` is the library's
+        filter it calls ``hocbf_pre``, the QP's outcome in C (:mod:`hocbf.runtime`, on
+        the CasADi wheel's DAQP) and ``hocbf_post``: ``pre`` is the library's
         checked Function, and :meth:`_check_loop` checks the whole loop against the VM's
         step; the conic step is not compiled (nothing in C calls it)."""
         sizes, verdict = self.sizes, self.layout.slices["verdict"].start
@@ -183,15 +181,10 @@ class CompiledStep:
             return compile_native(self.vm_function, mode, check_at=self.check_at, driver=driver)
         step = self.step
         q, n_diag = self.pre.nnz_out(0), self.pre.nnz_out(10)
-        lv = self.least_violation
-        driver = qp_loop_source(
-            sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
-            fallback=lv is not None, fallback_code=int(Verdict.FALLBACK),
-        )  # fmt: skip
+        driver = qp_loop_source(sizes, verdict, unverified, q, step.hessian, step.k, n_diag,
+                                int(Verdict.FALLBACK))  # fmt: skip
         # pre is also the library's checked Function (generated once more as hocbf_fn)
-        extra: tuple[ca.Function, ...] = (self.pre, self.post)
-        if lv is not None and self.post_fallback is not None:
-            extra += (lv, self.post_fallback)
+        extra = (self.pre, self.post, self.post_fallback)
         # the loop calls DAQP's API: the include makes the build link the wheel's DAQP
         driver = f"{DAQP_INCLUDE}\n{driver}"
         return compile_native(self.pre, mode, check_at=self.check_at, driver=driver, extra=extra)
