@@ -223,8 +223,8 @@ class LoopCall:
     """Call ``hocbf_chunk`` of ``library`` like a :class:`BufferedCall` of one run.
 
     Thread-safe, with no lock: the loop keeps its state on the caller's stack and in
-    DAQP workspaces of its own (no static memory), and ctypes releases the GIL during the call, so runs in
-    several Python threads proceed in parallel.
+    DAQP workspaces of its own (no static memory), and ctypes releases the GIL during
+    the call, so runs in several Python threads proceed in parallel.
     """
 
     def __init__(self, library: Path, sizes: tuple[int, int, int, int]):
