@@ -4,7 +4,6 @@ The judge of every claim here is independent of hocbf's certificate code: the
 documented measure restated (qp_cases.violation) and an LP of this file in a
 column scale of its own."""
 
-import functools
 import math
 
 import numpy as np
@@ -16,7 +15,6 @@ from hocbf.qp import PRIMAL_TOL, QP, QPStatus, certify_infeasible, residual, sol
 from hocbf.qp import verify as verify_module
 from hocbf.qp.backends import RawFlag, RawResult
 from hocbf.qp.certificate import farkas_bound
-from hocbf.qp.measure import least_violation_function
 from hocbf.qp.verify import closest_least_violation, least_violation_bracket
 
 
@@ -110,34 +108,6 @@ def test_exact_farkas_certifies_with_bounds_too_large_for_a_float_margin():
             np.array([-1.2e29]), np.array([216.0]))  # fmt: skip
     assert certify_infeasible(qp)
     assert least_violation_bracket(qp).lower == pytest.approx(0.669, abs=1e-3)
-
-
-@functools.cache
-def _lv(n, k):
-    return least_violation_function(n, k)
-
-
-@pytest.mark.parametrize("k", [1, 2])
-def test_symbolic_certified_never_exceeds_the_python_certificate(k):
-    # the C loop's closed form subtracts the same round-off margin: it never certifies
-    # where Python does not; on ordinary data they agree
-    rng = np.random.default_rng(k)
-    agree = 0
-    for _ in range(300):
-        n = int(rng.integers(1, 4))
-        A = rng.standard_normal((k, n))
-        A /= np.abs(A).max(axis=1, keepdims=True)
-        big = 10.0 ** rng.uniform(0, 17)
-        lower, upper = -big * rng.uniform(0.5, 1, n), big * rng.uniform(0.5, 1, n)
-        reach = np.abs(A) @ np.maximum(-lower, upper)
-        c = reach * (1 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-18, -6, k))
-        qp = QP(np.eye(n), np.zeros(n), A, c, lower, upper)
-        py = certify_infeasible(qp)
-        out = _lv(n, k)(A.T, np.r_[lower, c], np.r_[upper, np.full(k, np.inf)])
-        sym = bool(float(out[1]) > 0.5)
-        assert not (sym and not py)
-        agree += sym == py
-    assert agree > 200
 
 
 def test_zero_rows_never_reach_highs():

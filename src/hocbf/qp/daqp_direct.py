@@ -137,33 +137,6 @@ def _probe(lib: ctypes.CDLL, daqp) -> bool:
     return True
 
 
-def settings_buffer(lib: ctypes.CDLL, primal_tol: float) -> ctypes.Array | None:
-    """DAQP's default settings (a 1024-byte buffer) with ``primal_tol`` set, or None when
-    the layout is not the checked one (primal_tol, the first field, not at its default
-    1e-6)."""
-    buffer = (ctypes.c_char * 1024)()
-    lib.daqp_default_settings(buffer)
-    field = ctypes.c_double.from_buffer(buffer, 0)
-    if field.value != 1e-6:
-        return None
-    field.value = primal_tol
-    return buffer
-
-
-def relaxed_solver() -> tuple[int, ctypes.Array] | None:
-    """(address of the package's ``daqp_quadprog``, its settings at primal_tol 1e-10): what
-    :func:`hocbf.qp.closest_least_violation` solves its relaxed QP with, for compiled code
-    that must reach the same verdicts (:mod:`hocbf.sim.chunk_loop`); None when the direct
-    call is not safe."""
-    lib = direct_library()
-    if lib is None:
-        return None
-    settings = settings_buffer(lib, 1e-10)
-    if settings is None:
-        return None
-    return ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value, settings
-
-
 def direct_solver(H, f, A, bupper, blower, sense, x) -> DirectDaqp | None:
     """A :class:`DirectDaqp` on these arrays, or None when the direct call is not safe."""
     lib = direct_library()

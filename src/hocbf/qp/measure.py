@@ -21,7 +21,6 @@ from typing import Any
 
 import casadi as ca
 
-from hocbf.qp.certificate import gamma
 from hocbf.qp.problem import ROW_NORM_FLOOR
 from hocbf.qp.verify import PRIMAL_TOL
 
@@ -44,12 +43,17 @@ def finite(*exprs: Any) -> Any:
     return ca.fabs(ca.sum1(ca.vertcat(*parts))) < ca.inf
 
 
+def _row_scale(A: ca.SX, i: int) -> ca.SX:
+    """qp.problem.row_scales of row i of ``A``: ``max(||a_i||_inf, ROW_NORM_FLOOR)``."""
+    return ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
+
+
 def unit_rows(A: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Rows of ``A`` (k, nz) and ``c`` (k,) divided by qp.verify's scale
-    ``max(||a_i||_inf, ROW_NORM_FLOOR)``."""
+    (:func:`_row_scale`)."""
     rows, rhs = [], []
     for i in range(A.shape[0]):
-        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
+        scale = _row_scale(A, i)
         rows.append(A[i, :] / scale)
         rhs.append(c[i] / scale)
     if not rows:
@@ -152,165 +156,6 @@ def verdict_function(nz: int, k: int, hessian: Any = None) -> ca.Function:
     if hessian is None:
         inputs, names = [H, *inputs], ["H", *names]
     return ca.Function("qp_verdict", inputs, [residual, verified], names, ["residual", "verified"])
-
-
-# -- the least violation of an infeasible QP, in closed form (qp.verify's) --------------
-
-MAX_CLOSED_FORM_ROWS = 2
-"""Rows up to which :func:`least_violation_function` exists (qp.verify's closed forms:
-one row; two rows in a finite box)."""
-
-
-def _switched_off(A: ca.SX, c: ca.SX, i: int) -> ca.SX:
-    """1 for a switched-off row ``0 z >= -inf`` (drop_vacuous_rows leaves it out)."""
-    return ca.logic_and(c[i] == -ca.inf, ca.sum1(ca.fabs(A[i, :].T)) == 0)
-
-
-def _row_scale(A: ca.SX, i: int) -> ca.SX:
-    """qp.problem.row_scales of row i (1 for a row already at unit inf-norm)."""
-    return ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
-
-
-def _one_row(a: ca.SX, c: ca.SX, scale: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
-    """qp.verify._one_row_least_violation: ``max(0, (c - max_box a z) / scale)``; the
-    box's best reach puts each coordinate at the bound of the sign of a_j (zero entries
-    contribute 0, never 0 * inf)."""
-    up, down = ca.SX(0.0), ca.SX(0.0)
-    for j in range(a.numel()):
-        up += ca.if_else(a[j] > 0, a[j] * upper[j], 0.0)
-        down += ca.if_else(a[j] < 0, a[j] * lower[j], 0.0)
-    return ca.fmax(0.0, (c - (up + down)) / scale)
-
-
-def _spread(lower: ca.SX, upper: ca.SX, j: int) -> ca.SX:
-    """max(|lower_j|, |upper_j|) over the finite sides (qp.certificate.closed_form_margin)."""
-    lo = ca.if_else(ca.fabs(lower[j]) < ca.inf, ca.fabs(lower[j]), 0.0)
-    hi = ca.if_else(ca.fabs(upper[j]) < ca.inf, ca.fabs(upper[j]), 0.0)
-    return ca.fmax(lo, hi)
-
-
-def _margin(rows: list[tuple[ca.SX, ca.SX, ca.SX]], lower: ca.SX, upper: ca.SX) -> ca.SX:
-    """qp.certificate.closed_form_margin for weights y_i on unit rows (a_i, c_i):
-    ``gamma(k + n) (sum y_i |c_i| + sum_j (sum_i y_i |a_ij|) spread_j)``."""
-    n = lower.numel()
-    total = ca.SX(0.0)
-    for y, a, c in rows:
-        total += y * ca.fabs(c)
-        for j in range(n):
-            total += y * ca.fabs(a[j]) * _spread(lower, upper, j)
-    return gamma(len(rows) + n) * total
-
-
-def _two_rows(A: ca.SX, c: ca.SX, lower: ca.SX, upper: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """qp.verify._two_row_least_violation for unit-scaled rows A (2, n), c (2,) in a
-    finite box: ``max(0, max_t g(t))``, g(t) = c_2 + t (c_1 - c_2) - max_box w(t) z with
-    w(t) = A_2 + t (A_1 - A_2), over t = 0, t = 1 and the kink of each coordinate
-    (w_j(t) = 0 inside (0, 1); else the candidate repeats t = 0): n + 2 candidates.
-    Also the proved bound ``max_t (g(t) - margin(t))`` (qp.verify's closed-form bracket)."""
-    n = A.shape[1]
-    slope = A[0, :] - A[1, :]
-    ts = [ca.SX(0.0), ca.SX(1.0)]
-    for j in range(n):
-        kink = ca.if_else(slope[j] != 0, -A[1, j] / slope[j], 0.0)
-        ts.append(ca.if_else(ca.logic_and(kink > 0, kink < 1), kink, 0.0))
-    values, proved = [], []
-    for t in ts:
-        reach = ca.SX(0.0)
-        for j in range(n):
-            w = A[1, j] + t * slope[j]
-            reach += ca.fmax(w * lower[j], w * upper[j])
-        values.append(c[1] + t * (c[0] - c[1]) - reach)
-        weights = [(t, A[0, :], c[0]), (1.0 - t, A[1, :], c[1])]
-        proved.append(values[-1] - _margin(weights, lower, upper))
-    return ca.fmax(0.0, ca.mmax(ca.vertcat(*values))), ca.mmax(ca.vertcat(*proved))
-
-
-def least_violation(A: ca.SX, c: ca.SX, lower: ca.SX, upper: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """(s_lv, closed): qp.verify's least worst scaled violation over the box of the rows
-    ``A z >= c`` (A (k, n), c (k,), k <= 2; switched-off rows left out), and 1 where its
-    closed form holds -- every box side finite -- else 0 (s_lv is then meaningless).
-
-    Exactly the NumPy closed forms of :func:`hocbf.qp.verify.min_worst_violation`: no row
-    violates nothing, one row ``_one_row_least_violation``, two rows
-    ``_two_row_least_violation`` (LP duality, n + 2 candidates). Rows are divided by their
-    scale again, as qp.verify does (exact for rows at unit inf-norm). The QP is certified
-    infeasible iff ``closed`` and ``s_lv > PRIMAL_TOL``.
-    """
-    s_lv, _, closed = least_violation_bracket(A, c, lower, upper)
-    return s_lv, closed
-
-
-def least_violation_bracket(
-    A: ca.SX, c: ca.SX, lower: ca.SX, upper: ca.SX
-) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """(s_lv, proved, closed): :func:`least_violation` and the proved lower bound of
-    qp.verify's closed-form bracket: the value less the round-off margin of
-    :func:`hocbf.qp.certificate.closed_form_margin` (``proved > PRIMAL_TOL`` certifies).
-    Where that margin is inconclusive Python re-checks the same weights exactly; the C
-    loop leaves such a step to Python (not certified here)."""
-    k = A.shape[0]
-    if k > MAX_CLOSED_FORM_ROWS:
-        raise ValueError(f"a closed form exists for at most 2 rows, got {k}")
-    closed = ca.SX(1.0)
-    for j in range(lower.numel()):
-        closed = ca.logic_and(closed, ca.logic_and(ca.fabs(lower[j]) < ca.inf,
-                                                   ca.fabs(upper[j]) < ca.inf))  # fmt: skip
-    if k == 0:
-        return ca.SX(0.0), ca.SX(0.0), closed
-    off = [_switched_off(A, c, i) for i in range(k)]
-    scale = [_row_scale(A, i) for i in range(k)]
-    unit = [(A[i, :].T / scale[i], c[i] / scale[i]) for i in range(k)]
-    one = [_one_row(A[i, :].T, c[i], scale[i], lower, upper) for i in range(k)]
-    one_raw = [_one_row_raw(A[i, :].T, c[i], scale[i], lower, upper) for i in range(k)]
-    one_proved = [one_raw[i] - _margin([(1.0, *unit[i])], lower, upper) for i in range(k)]
-    if k == 1:
-        return (ca.if_else(off[0], 0.0, one[0]), ca.if_else(off[0], -ca.inf, one_proved[0]),
-                closed)  # fmt: skip
-    # a switched-off row's -inf stays out of the (then unused) two-row branch
-    rows = ca.vertcat(*[A[i, :] / scale[i] for i in range(2)])
-    rhs = ca.vertcat(*[ca.if_else(off[i], 0.0, c[i] / scale[i]) for i in range(2)])
-    two, two_proved = _two_rows(rows, rhs, lower, upper)
-    s_lv = ca.if_else(off[0], ca.if_else(off[1], 0.0, one[1]), ca.if_else(off[1], one[0], two))
-    proved = ca.if_else(
-        off[0],
-        ca.if_else(off[1], -ca.inf, one_proved[1]),
-        ca.if_else(off[1], one_proved[0], two_proved),
-    )
-    return s_lv, proved, closed
-
-
-def _one_row_raw(a: ca.SX, c: ca.SX, scale: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
-    """:func:`_one_row` before its max(0, .)."""
-    up, down = ca.SX(0.0), ca.SX(0.0)
-    for j in range(a.numel()):
-        up += ca.if_else(a[j] > 0, a[j] * upper[j], 0.0)
-        down += ca.if_else(a[j] < 0, a[j] * lower[j], 0.0)
-    return (c - (up + down)) / scale
-
-
-def least_violation_function(nz: int, k: int) -> ca.Function:
-    """(At (nz, k), blower (nz + k,), bupper (nz + k,)) -> (s_lv, certified, At_unit,
-    blower_relaxed): the data of qp.verify.closest_least_violation's relaxed QP.
-
-    s_lv: :func:`least_violation`; certified: 1 iff its closed form holds and its proved
-    bound (s_lv less the round-off margin, :func:`least_violation_bracket`) exceeds
-    PRIMAL_TOL (the QP is certified infeasible); At_unit: the rows divided by their
-    scale; blower_relaxed: ``[lower; (c_i - (s_lv + margin) s_i) / s_i]`` with
-    margin = 1e-9 (1 + s_lv), i.e. the relaxed rows as solve_daqp hands them to DAQP
-    (switched-off rows keep c = -inf).
-    """
-    At, lo, hi = ca.SX.sym("At", nz, k), ca.SX.sym("blower", nz + k), ca.SX.sym("bupper", nz + k)
-    A, c, lower, upper = At.T, lo[nz:], lo[:nz], hi[:nz]
-    s_lv, proved, closed = least_violation_bracket(A, c, lower, upper)
-    certified = ca.logic_and(closed, proved > PRIMAL_TOL)
-    margin = 1e-9 * (1.0 + s_lv)
-    scale = [_row_scale(A, i) for i in range(k)]
-    unit = [A[i, :] / scale[i] for i in range(k)]
-    relaxed = [(c[i] - (s_lv + margin) * scale[i]) / scale[i] for i in range(k)]
-    At_unit = ca.vertcat(*unit).T if k else ca.SX(nz, 0)
-    outputs = [s_lv, certified, ca.densify(At_unit), ca.densify(ca.vertcat(lower, *relaxed))]
-    names = ["s_lv", "certified", "At_unit", "blower_relaxed"]
-    return ca.Function("hocbf_lv", [At, lo, hi], outputs, ["At", "blower", "bupper"], names)
 
 
 def row_violation(A: ca.SX, c: ca.SX, z: ca.SX) -> ca.SX:
