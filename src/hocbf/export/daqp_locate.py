@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hocbf.errors import HocbfError
+from hocbf.runtime import daqp_new_api
 
 
 class DaqpNotFoundError(HocbfError, FileNotFoundError):
@@ -66,7 +67,9 @@ def locate_daqp(path: str | Path | None = None) -> DaqpLocation:
         raise DaqpNotFoundError(f"DAQP location {root} is not a folder")
     if (root / "src" / "api.c").is_file() and (root / "include" / "api.h").is_file():
         include = root / "include"
-        return DaqpLocation(include, None, root / "src", _new_api(include), _source_version(root))
+        return DaqpLocation(
+            include, None, root / "src", daqp_new_api(include), _source_version(root)
+        )
     header = _find(root, ("include/daqp", "include", "."), ("api.h",))
     library = _find(root, ("lib", "build", "."), ("libdaqpstat.a", "libdaqp.a"))
     if header is None or library is None:
@@ -76,7 +79,7 @@ def locate_daqp(path: str | Path | None = None) -> DaqpLocation:
             "(libdaqpstat.a or libdaqp.a in ., lib/ or build/)"
         )
     include = header.parent
-    return DaqpLocation(include, library, None, _new_api(include), f"DAQP at {root}")
+    return DaqpLocation(include, library, None, daqp_new_api(include), f"DAQP at {root}")
 
 
 def _casadi_daqp() -> DaqpLocation:
@@ -91,7 +94,7 @@ def _casadi_daqp() -> DaqpLocation:
         )
     version = importlib.metadata.version("casadi")
     return DaqpLocation(
-        include, library, None, _new_api(include), f"the DAQP bundled with CasADi {version}"
+        include, library, None, daqp_new_api(include), f"the DAQP bundled with CasADi {version}"
     )
 
 
@@ -102,11 +105,6 @@ def _find(root: Path, subdirs: tuple[str, ...], names: tuple[str, ...]) -> Path 
             if (root / sub / name).is_file():
                 return (root / sub / name).resolve()
     return None
-
-
-def _new_api(include: Path) -> bool:
-    utils = include / "utils.h"
-    return utils.is_file() and "daqp_update_ldp" in utils.read_text(errors="replace")
 
 
 def _source_version(root: Path) -> str:

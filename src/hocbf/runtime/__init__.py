@@ -24,14 +24,20 @@ def runtime_sources() -> dict[str, bytes]:
     return {name: root.joinpath(name).read_bytes() for name in SOURCES}
 
 
+def daqp_new_api(include: Path) -> bool:
+    """True when the DAQP whose headers are in ``include`` has the update entry
+    ``daqp_update_ldp(mask, work, qp)`` (DAQP >= 0.6; ``HOCBF_DAQP_NEW_API``), False for
+    the older ``update_ldp(mask, work)``: read from its ``utils.h``."""
+    utils = include / "utils.h"
+    return utils.is_file() and "daqp_update_ldp" in utils.read_text(errors="replace")
+
+
 def runtime_inline() -> str:
     """The unit as one C text for a library built against the CasADi wheel's DAQP
-    (``-I<casadi>/include``, headers under ``daqp/``): the rollout's chunk loop. The
-    wheel's DAQP update API is read from its ``utils.h``."""
+    (``-I<casadi>/include``, headers under ``daqp/``): the rollout's chunk loop."""
     import casadi
 
-    utils = Path(casadi.__file__).parent / "include" / "daqp" / "utils.h"
-    new_api = utils.is_file() and "daqp_update_ldp" in utils.read_text()
+    new_api = daqp_new_api(Path(casadi.__file__).parent / "include" / "daqp")
     files = runtime_sources()
     header = files["step_outcome.h"].decode()
     body = "".join(
