@@ -73,16 +73,18 @@ def _league(args: argparse.Namespace) -> int:
 def _stress(args: argparse.Namespace) -> int:
     if args.sweep == "authority":
         return _authority(args)
+    from hocbf.errors import HocbfError
     from hocbf.paper.figures.stress import STRESS_METRICS, plot_stress_map
-    from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep, summary_markdown, write_csv
+    from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep
+    from hocbf.paper.stress_report import summary_markdown, write_csv
     from hocbf.plotting import save
 
     try:
         sweeps = list(SWEEPS) if args.sweep == "all" else [get_sweep(args.sweep).name]
-        results = [
-            run_sweep(name, args.grid, args.methods, args.workers, args.duration) for name in sweeps
-        ]
-    except ValueError as err:
+        options = (args.grid, args.methods, args.workers, args.duration)
+        # each sweep's study database goes to --out: a re-run with the same options resumes
+        results = [run_sweep(name, *options, db_dir=args.out) for name in sweeps]
+    except (HocbfError, ValueError) as err:
         print(f"hocbf stress: {err}", file=sys.stderr)
         return 2
     text = ["# hocbf stress: summary", ""]

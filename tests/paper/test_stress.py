@@ -23,15 +23,17 @@ from hocbf.paper.figures.stress import STRESS_METRICS, map_methods, plot_stress_
 from hocbf.paper.scenarios import get_scenario, run  # noqa: E402
 from hocbf.paper.scenarios.arm import METHODS  # noqa: E402
 from hocbf.paper.stress import (  # noqa: E402
-    CSV_COLUMNS,
     SWEEPS,
-    CellResult,
-    StressResult,
     check_methods,
     crossing_line,
     energy_barrier_at_start,
     get_sweep,
     run_sweep,
+)
+from hocbf.paper.stress_report import (  # noqa: E402
+    CSV_COLUMNS,
+    CellResult,
+    StressResult,
     summary_markdown,
     write_csv,
 )
@@ -152,11 +154,27 @@ def test_no_qp_method_has_no_infeasible_fraction(serial):
     assert all(math.isnan(c.infeasible_fraction) for c in unfiltered)
 
 
-def test_progress_reports_runs_rate_and_eta():
+def test_progress_is_the_study_progress_bar():
     stream = io.StringIO()
     run_sweep("obstacle", 2, ["unfiltered"], workers=1, duration=0.05, stream=stream)
-    last = stream.getvalue().strip().splitlines()[-1]
-    assert "4/4 cell runs" in last and "runs/s" in last and "ETA" in last
+    lines = stream.getvalue().strip().splitlines()
+    assert lines[0].startswith("study stress_obstacle: 4 rollouts x 1 methods = 4")
+    assert "4/4" in lines[-2] and "rollouts/s" in lines[-2] and "ETA" in lines[-2]
+
+
+def test_a_sweep_is_a_study_that_a_rerun_resumes(tmp_path):
+    """The database holds every cell; the same call again runs nothing and gives the
+    same cells, read back from it."""
+    args = ("obstacle", 2, ["proposed", "unfiltered"])
+    first = run_sweep(*args, workers=1, duration=0.05, stream=None, db_dir=tmp_path)
+    (db,) = tmp_path.glob("stress_obstacle-*.sqlite")
+    stream = io.StringIO()
+    again = run_sweep(*args, workers=1, duration=0.05, stream=stream, db_dir=tmp_path)
+    assert "8 already in" in stream.getvalue() and "0 to run" in stream.getvalue()
+    assert [_deterministic(c) for c in again.cells] == [_deterministic(c) for c in first.cells]
+    assert [c.wall_s for c in again.cells] == [c.wall_s for c in first.cells]  # not re-run
+    assert [c.method for c in first.cells[:2]] == ["proposed", "unfiltered"]  # given order
+    assert db.stat().st_size > 0
 
 
 @pytest.mark.parametrize(

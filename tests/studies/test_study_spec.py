@@ -8,7 +8,7 @@ import pytest
 
 from hocbf.errors import StudySpecError
 from hocbf.paper.families import ARM, FAMILIES, build_arm, defaults
-from hocbf.studies.parameters import Choice, Fixed, Normal, Uniform
+from hocbf.studies.parameters import Choice, Fixed, Grid, Normal, Uniform
 from hocbf.studies.spec import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -162,6 +162,33 @@ def test_the_row_seed_redraws_the_inputs():
     rng = np.random.default_rng(s.rollout_seed(7))
     # parameters are drawn in name order; u_max is the only random one
     assert s.inputs(7)["u_max"] == rng.uniform(1.0, 3.0)
+
+
+def test_grid_parameters_enumerate_every_point_and_draw_nothing():
+    """2 x 3 grid points, twice over; u_max (random) draws as if the grid were fixed."""
+    grid = {
+        "qd0_1": {"distribution": "grid", "values": [0.0, 1.0]},
+        "obstacle1_radius": {"distribution": "grid", "values": [0.1, 0.2, 0.3]},
+        "u_max": {"distribution": "uniform", "low": 1, "high": 3},
+    }
+    s = parse_spec(spec(n_rollouts=12, parameters=grid))
+    assert s.parameters["qd0_1"] == Grid((0.0, 1.0))
+    points = [(s.inputs(i)["obstacle1_radius"], s.inputs(i)["qd0_1"]) for i in range(12)]
+    # axes in name order (obstacle1_radius, qd0_1), the last varying fastest
+    expected = [(r, q) for r in (0.1, 0.2, 0.3) for q in (0.0, 1.0)]
+    assert points == expected * 2
+    rng = np.random.default_rng(s.rollout_seed(7))
+    assert s.inputs(7)["u_max"] == rng.uniform(1.0, 3.0)
+    assert s.canonical()["parameters"]["qd0_1"] == {"distribution": "grid", "values": [0.0, 1.0]}
+
+
+def test_a_grid_needs_n_rollouts_a_multiple_of_its_points_and_values_in_the_domain():
+    grid = {"qd0_1": {"distribution": "grid", "values": [0.0, 1.0, 2.0]}}
+    with pytest.raises(StudySpecError, match="span 3 points; n_rollouts must be a multiple"):
+        parse_spec(spec(n_rollouts=4, parameters=grid))
+    bad = {"u_max": {"distribution": "grid", "values": [1.0, -1.0]}}
+    with pytest.raises(StudySpecError, match=r"parameters\.u_max\.values\[1\]"):
+        parse_spec(spec(n_rollouts=2, parameters=bad))
 
 
 def test_truncated_normal_samples_match_the_closed_form_mean():

@@ -1,23 +1,24 @@
 """Stress maps: a 2-D sweep of the arm scenario, every cell run with every method.
 
 A :class:`Sweep` names two axes, each setting one :class:`ArmScenario` field (through
-``dataclasses.replace``) from a value; :func:`run_sweep` runs the grid of cells with every
-method in a process pool and returns a :class:`StressResult` that the CSV, the markdown
-summary and the heat maps (``hocbf.paper.figures.stress``) read. A cell's numbers depend only
-on its scenario and method (the simulation is deterministic), never on the worker count;
-only ``wall_s`` varies between runs.
+``dataclasses.replace``) from a value. Each sweep is a study family (``stress_<sweep>``,
+registered through hocbf's ``hocbf.families`` entry points) whose parameters are its axes
+and horizon; :func:`run_sweep` runs the grid of cells with every method as a study (a
+spec whose axes are grid parameters: one pool, one progress bar, an SQLite database that a
+re-run resumes) and returns a :class:`~hocbf.paper.stress_report.StressResult` that the
+CSV, the markdown summary and the heat maps (``hocbf.paper.figures.stress``) read. A
+cell's numbers depend only on its scenario and method (the simulation is deterministic),
+never on the worker count; only ``wall_s`` varies between runs.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
+import io
 import math
-import os
 import sys
-import time
+import tempfile
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -25,29 +26,19 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from hocbf.paper.families import ArmStudyScenario
 from hocbf.paper.scenarios.arm import METHODS, ArmScenario
 from hocbf.paper.scenarios.registry import OBSTACLE_1, get_scenario
 from hocbf.paper.scenarios.run_result import Obstacle
-from hocbf.paper.scenarios.runner import run
-
-NO_QP_METHODS = ("unfiltered",)  # methods without a QP: no infeasibility to count
-CSV_COLUMNS = (
-    "x_name",
-    "x",
-    "y_name",
-    "y",
-    "method",
-    "infeasible_fraction",
-    "infeasible_steps",
-    "n_steps",
-    "min_b",
-    "min_clearance",
-    "b_D0",
-    "remark2_steps",
-    "max_abs_u",
-    "rms_tracking_error",
-    "wall_s",
-)
+from hocbf.paper.scenarios.runner import measure as measure_arm
+from hocbf.paper.stress_report import CellResult, StressResult
+from hocbf.sim.trajectory import Trajectory
+from hocbf.studies.family import Family
+from hocbf.studies.parameters import POSITIVE, REAL, Domain, Parameter
+from hocbf.studies.result import StudyResult
+from hocbf.studies.run import run_study
+from hocbf.studies.spec import StudySpec, parse_spec
+from hocbf.studies.store import StudyStore
 
 
 @dataclass(frozen=True)
@@ -56,9 +47,11 @@ class Axis:
 
     name: str
     label: str  # axis label with units, for plots and tables
+    unit: str
     lo: float
     hi: float
     apply: Callable[[ArmScenario, float], ArmScenario]
+    domain: Domain = REAL
 
     def values(self, n: int) -> np.ndarray:
         return np.linspace(self.lo, self.hi, n)
@@ -152,8 +145,15 @@ SWEEPS: dict[str, Sweep] = {
             "reference, started with joint 1 turning at q1'(0) towards the obstacle, under "
             "a constant torque bound |u_j| <= u_max",
             dataclasses.replace(get_scenario("stress_moving_start"), qd0=(0.0, 0.0, 0.0)),
-            Axis("qd1_0", "initial joint-1 speed q1'(0) [rad/s]", 0.0, 2.0, set_initial_speed),
-            Axis("u_max", "torque bound u_max [N m]", 0.5, 5.0, set_torque_bound),
+            Axis(
+                "qd1_0",
+                "initial joint-1 speed q1'(0) [rad/s]",
+                "rad/s",
+                0.0,
+                2.0,
+                set_initial_speed,
+            ),
+            Axis("u_max", "torque bound u_max [N m]", "N m", 0.5, 5.0, set_torque_bound, POSITIVE),
             duration=2.5,
         ),
         Sweep(
@@ -165,11 +165,12 @@ SWEEPS: dict[str, Sweep] = {
             Axis(
                 "offset",
                 "obstacle offset across the path [m]",
+                "m",
                 -0.25,
                 0.25,
                 set_obstacle_offset,
             ),
-            Axis("radius", "obstacle radius [m]", 0.05, 0.25, set_obstacle_radius),
+            Axis("radius", "obstacle radius [m]", "m", 0.05, 0.25, set_obstacle_radius, POSITIVE),
             duration=2.5,
         ),
     )
@@ -197,139 +198,79 @@ def check_methods(methods: Sequence[str] | None) -> tuple[str, ...]:
     return methods
 
 
-# --- results ------------------------------------------------------------------------------
+# --- the sweeps as study families --------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class CellResult:
-    """One (cell, method) run.
+class StressFamily(Family):
+    """A sweep as a study family: parameters its two axes (default: each axis's start) and
+    the horizon; every arm method. A cell's filters run in CasADi's VM (built once for one
+    short run, a C compile would cost more); ``measure`` is the arm's, plus the cell's
+    ``min_clearance`` [m] and ``b_D0`` (:func:`energy_barrier_at_start`) as extras."""
 
-    Attributes:
-        ix, iy: grid indices; x, y: axis values.
-        method: method name.
-        infeasible_steps: steps whose QP was certified infeasible, of ``n_steps``.
-        min_b: min over the run (samples and between them) and obstacles of b_i [m^2].
-        min_clearance: the same as a distance, min_i (|p - c_i| - r_i) [m].
-        b_D0: min_i of the energy barrier b_D,i = -1/2 qd^T M qd + alpha_e,i b_i at x(0)
-            (eq. 49); < 0 means the proposed method starts outside its safe set, where
-            its guarantee does not apply. The same for every method of a cell.
-        remark2_steps: steps where Remark 2 fired.
-        max_abs_u: max |u_j| over the run [N m]; rms_tracking_error [rad].
-        wall_s: wall time of the run [s] (the only field that is not deterministic).
-    """
+    methods = METHODS
 
-    ix: int
-    iy: int
-    x: float
-    y: float
-    method: str
-    infeasible_steps: int
-    n_steps: int
-    min_b: float
-    min_clearance: float
-    b_D0: float
-    remark2_steps: int
-    max_abs_u: float
-    rms_tracking_error: float
-    wall_s: float
+    def __init__(self, sweep: Sweep) -> None:
+        self.sweep = sweep
+        self.name = f"stress_{sweep.name}"
+        self.description = f"stress sweep {sweep.name!r}: {sweep.description}"
+        self.parameters = tuple(
+            Parameter(a.name, a.lo, a.unit, a.label, a.domain) for a in (sweep.x, sweep.y)
+        ) + (Parameter("duration", sweep.duration, "s", "horizon of a cell's run", POSITIVE),)
 
-    @property
-    def has_qp(self) -> bool:
-        return self.method not in NO_QP_METHODS
+    def build(self, inputs: dict[str, Any]) -> ArmStudyScenario:
+        sw = self.sweep
+        sc = sw.scenario(inputs[sw.x.name], inputs[sw.y.name], float(inputs["duration"]))
+        fields = {f.name: getattr(sc, f.name) for f in dataclasses.fields(sc)}
+        return ArmStudyScenario(**{**fields, "compile": "vm"})
 
-    @property
-    def infeasible_fraction(self) -> float:
-        """Fraction of steps with a certified-infeasible QP; NaN for a method without QP."""
-        return self.infeasible_steps / self.n_steps if self.has_qp else math.nan
-
-    @property
-    def unsafe(self) -> bool:
-        return self.min_b < 0.0
-
-    def row(self, x_name: str, y_name: str) -> dict[str, Any]:
-        """The CSV row (``CSV_COLUMNS``); infeasibility fields empty without a QP."""
-        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        row = {"x_name": x_name, "y_name": y_name, **fields}
-        row["infeasible_fraction"] = self.infeasible_fraction if self.has_qp else ""
-        if not self.has_qp:
-            row["infeasible_steps"] = ""
-        return {k: row[k] for k in CSV_COLUMNS}
+    def measure(self, setup: Any, method: str, traj: Trajectory) -> StudyResult:
+        result = measure_arm(setup, method, traj).as_study_result()
+        radii = [o.radius for o in setup.obstacles]
+        clearance = min(
+            math.sqrt(max(b + r * r, 0.0)) - r for b, r in zip(result.min_b, radii, strict=True)
+        )
+        extras = {
+            "min_clearance": float(clearance),
+            "b_D0": energy_barrier_at_start(setup, traj.x[0]),
+        }
+        return StudyResult(traj, result.barrier_values, result.min_b, {**result.extras, **extras})
 
 
-@dataclass(frozen=True)
-class StressResult:
-    """Every cell of a sweep run with every method.
-
-    Attributes:
-        sweep: the sweep; duration: the horizon used [s].
-        x_values (nx,), y_values (ny,): the grid.
-        methods: in the order given; cells: ordered by (iy, ix, method).
-        wall_s: wall time of the whole sweep [s].
-    """
-
-    sweep: Sweep
-    duration: float
-    x_values: np.ndarray
-    y_values: np.ndarray
-    methods: tuple[str, ...]
-    cells: tuple[CellResult, ...]
-    wall_s: float
-
-    def grid(self, method: str, metric: str) -> np.ndarray:
-        """(ny, nx) values of ``metric`` (a CellResult field or property) for ``method``."""
-        if method not in self.methods:
-            raise ValueError(f"method {method!r} not in this result; has {list(self.methods)}")
-        out = np.full((len(self.y_values), len(self.x_values)), np.nan)
-        for c in self.cells:
-            if c.method == method:
-                out[c.iy, c.ix] = float(getattr(c, metric))
-        return out
-
-    def rows(self) -> list[dict[str, Any]]:
-        return [c.row(self.sweep.x.name, self.sweep.y.name) for c in self.cells]
+SPEED_BOUND = StressFamily(SWEEPS["speed_bound"])
+OBSTACLE = StressFamily(SWEEPS["obstacle"])
 
 
-# --- running ------------------------------------------------------------------------------
-
-
-def run_cell(ix: int, iy: int, x: float, y: float, method: str, sc: ArmScenario) -> CellResult:
-    """Run one cell's scenario with one method and reduce it to a CellResult."""
-    started = time.perf_counter()
-    # a cell's filters are built once for one short run: the VM beats a C compile here
-    res = run(dataclasses.replace(sc, compile="vm"), method)
-    wall = time.perf_counter() - started
-    m = res.metrics
-    radii = [o.radius for o in sc.obstacles]
-    clearance = min(
-        math.sqrt(max(b + r * r, 0.0)) - r for b, r in zip(m["min_b"], radii, strict=True)
-    )
-    return CellResult(
-        ix=ix,
-        iy=iy,
-        x=float(x),
-        y=float(y),
-        method=method,
-        infeasible_steps=int(m["infeasible_qps"]),
-        n_steps=int(m["n_steps"]),
-        min_b=float(min(m["min_b"])),
-        min_clearance=float(clearance),
-        b_D0=energy_barrier_at_start(sc),
-        remark2_steps=int(m["remark2_steps"]),
-        max_abs_u=float(m["max_abs_u"]),
-        rms_tracking_error=float(m["rms_tracking_error"]),
-        wall_s=wall,
-    )
-
-
-def energy_barrier_at_start(sc: ArmScenario) -> float:
-    """min_i b_D,i(x0) = -1/2 qd0^T M(q0) qd0 + alpha_e,i b_i(q0) (eq. 49)."""
-    ee = sc.arm.end_effector(sc.x0[:3])
-    kinetic = sc.arm.kinetic_energy(sc.x0)
+def energy_barrier_at_start(sc: ArmScenario, x0: Any = None) -> float:
+    """min_i b_D,i(x0) = -1/2 qd0^T M(q0) qd0 + alpha_e,i b_i(q0) (eq. 49); x0 defaults to
+    the scenario's."""
+    x0 = sc.x0 if x0 is None else np.asarray(x0, dtype=float)
+    ee = sc.arm.end_effector(x0[:3])
+    kinetic = sc.arm.kinetic_energy(x0)
     b0 = [
         float(np.sum((ee - np.asarray(p.obstacle.center)) ** 2)) - p.obstacle.radius**2
         for p in sc.barriers
     ]
     return min(-kinetic + p.alpha_e * b for p, b in zip(sc.barriers, b0, strict=True))
+
+
+# --- running ------------------------------------------------------------------------------
+
+
+def sweep_spec(sweep: Sweep, grid: int, methods: Sequence[str], duration: float) -> StudySpec:
+    """The study of a ``grid`` x ``grid`` sweep: both axes grid parameters, every cell once."""
+    axis = {a.name: [float(v) for v in a.values(grid)] for a in (sweep.x, sweep.y)}
+    data = {
+        "name": f"stress_{sweep.name}",
+        "family": f"stress_{sweep.name}",
+        "seed": 0,
+        "n_rollouts": grid * grid,
+        "methods": list(methods),
+        "parameters": {
+            **{k: {"distribution": "grid", "values": v} for k, v in axis.items()},
+            "duration": float(duration),
+        },
+    }
+    return parse_spec(data, f"stress sweep {sweep.name!r}")
 
 
 def run_sweep(
@@ -339,132 +280,85 @@ def run_sweep(
     workers: int | None = None,
     duration: float | None = None,
     stream: TextIO | None = sys.stderr,
+    db_dir: str | Path | None = None,
 ) -> StressResult:
-    """Run every cell of a ``grid`` x ``grid`` sweep with every method.
+    """Run every cell of a ``grid`` x ``grid`` sweep with every method, as a study.
 
     Args:
         sweep: a Sweep or the name of one in :data:`SWEEPS`.
         grid: points per axis (>= 2).
-        methods: method names (default: all of METHODS at call time).
+        methods: method names (default: all of METHODS at call time), in the order the
+            result lists them.
         workers: processes (default: every core); 1 runs in this process.
         duration: horizon [s] (default: the sweep's).
-        stream: where progress goes (cells done / total, rate, ETA); None for silence.
+        stream: where the study's progress bar goes; None for silence.
+        db_dir: the folder of the study database, ``stress_<sweep>-<spec hash>.sqlite`` (a
+            re-run with the same arguments resumes it); None: a temporary one, deleted after.
+
+    Raises:
+        ValueError: a bad argument, or a cell that could not run (its message).
     """
     sweep = get_sweep(sweep) if isinstance(sweep, str) else sweep
     methods = check_methods(methods)
     if not (isinstance(grid, int) and grid >= 2):
         raise ValueError(f"grid must be an integer >= 2 (points per axis), got {grid!r}")
-    workers = (os.cpu_count() or 1) if workers is None else workers
-    if not (isinstance(workers, int) and workers >= 1):
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a finite horizon > 0 [s], got {duration!r}")
-    xs, ys = sweep.x.values(grid), sweep.y.values(grid)
-    tasks = [
-        (ix, iy, float(x), float(y), method, sweep.scenario(x, y, duration))
-        for iy, y in enumerate(ys)
-        for ix, x in enumerate(xs)
-        for method in methods
-    ]
-    progress = _Progress(sweep.name, len(tasks), stream)
-    started = time.perf_counter()
-    results: list[CellResult | None] = [None] * len(tasks)
-    if workers == 1:
-        for i, task in enumerate(tasks):
-            results[i] = run_cell(*task)
-            progress.tick()
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(tasks))) as pool:
-            futures = {pool.submit(run_cell, *task): i for i, task in enumerate(tasks)}
-            try:
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.tick()
-            except BaseException:  # a failed cell or Ctrl-C: do not run the queued rest
-                pool.shutdown(cancel_futures=True)
-                raise
+    spec = sweep_spec(sweep, grid, methods, sweep.duration if duration is None else duration)
+    with tempfile.TemporaryDirectory(prefix="hocbf-stress-") as scratch:
+        folder = Path(scratch if db_dir is None else db_dir)
+        path = folder / f"stress_{sweep.name}-{spec.digest()[:12]}.sqlite"
+        out = io.StringIO() if stream is None else stream
+        wall = run_study(spec, path, workers=workers, stream=out).wall_s
+        with StudyStore.open(path) as store:
+            rows = store.rows()
+    return stress_result(sweep, spec, methods, rows, wall)
+
+
+def stress_result(
+    sweep: Sweep, spec: StudySpec, methods: Sequence[str], rows: Sequence[dict], wall: float
+) -> StressResult:
+    """The cells of a sweep's study rows, ordered by (iy, ix, ``methods``)."""
+    xs, ys = (np.array(spec.parameters[a.name].options) for a in (sweep.x, sweep.y))
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        r = failed[0]
+        raise ValueError(
+            f"stress {sweep.name}: {len(failed)} cell run(s) failed, first {r['inputs']} / "
+            f"{r['method']}: {r['error']}"
+        )
+    cells = []
+    for r in rows:
+        m, inputs = r["metrics"], r["inputs"]
+        x, y = inputs[sweep.x.name], inputs[sweep.y.name]
+        cells.append(
+            CellResult(
+                ix=int(np.flatnonzero(xs == x)[0]),
+                iy=int(np.flatnonzero(ys == y)[0]),
+                x=float(x),
+                y=float(y),
+                method=r["method"],
+                infeasible_steps=int(r["infeasible_qps"]),
+                n_steps=int(r["n_steps"]),
+                min_b=float(r["min_b"]),
+                min_clearance=float(m["min_clearance"]),
+                b_D0=float(m["b_D0"]),
+                remark2_steps=int(m["remark2_steps"]),
+                max_abs_u=float(r["max_abs_u"]),
+                rms_tracking_error=float(m["rms_tracking_error"]),
+                wall_s=float(r["wall_s"]),
+            )
+        )
+    order = {name: i for i, name in enumerate(methods)}
+    cells.sort(key=lambda c: (c.iy, c.ix, order[c.method]))
     return StressResult(
         sweep=sweep,
-        duration=tasks[0][5].duration,
+        duration=float(spec.parameters["duration"].value),
         x_values=xs,
         y_values=ys,
-        methods=methods,
-        cells=tuple(r for r in results if r is not None),
-        wall_s=time.perf_counter() - started,
+        methods=tuple(methods),
+        cells=tuple(cells),
+        wall_s=wall,
     )
-
-
-class _Progress:
-    """Runs done / total, rate and ETA on ``stream``: in place on a terminal, else a line
-    about every 5 %."""
-
-    def __init__(self, label: str, total: int, stream: TextIO | None) -> None:
-        self.label, self.total, self.stream = label, total, stream
-        self.done, self.started = 0, time.perf_counter()
-        self.every = max(1, total // 20)
-
-    def tick(self) -> None:
-        self.done += 1
-        if self.stream is None:
-            return
-        tty = self.stream.isatty()
-        if not tty and self.done % self.every and self.done != self.total:
-            return
-        elapsed = time.perf_counter() - self.started
-        rate = self.done / elapsed if elapsed > 0 else math.inf
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        text = (
-            f"stress {self.label}: {self.done}/{self.total} cell runs, "
-            f"{rate:.2f} runs/s, ETA {eta:.0f} s, elapsed {elapsed:.0f} s"
-        )
-        end = "\n" if not tty or self.done == self.total else ""
-        self.stream.write(("\r" if tty else "") + text + end)
-        self.stream.flush()
-
-
-# --- outputs ------------------------------------------------------------------------------
-
-
-def write_csv(result: StressResult, path: str | Path) -> Path:
-    """One row per cell and method, columns :data:`CSV_COLUMNS`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-        writer.writeheader()
-        writer.writerows(result.rows())
-    return path
-
-
-def summary_markdown(result: StressResult) -> str:
-    """Per method: cells with infeasible QPs, unsafe cells, the worst cell of each."""
-    sw = result.sweep
-    n_cells = len(result.x_values) * len(result.y_values)
-    lines = [
-        f"## Sweep `{sw.name}`",
-        "",
-        f"{sw.description}.",
-        f"x: {sw.x.label}, {sw.x.lo:g} to {sw.x.hi:g}; y: {sw.y.label}, {sw.y.lo:g} to "
-        f"{sw.y.hi:g}; {len(result.x_values)} x {len(result.y_values)} cells, horizon "
-        f"{result.duration:g} s, 1 ms steps; {result.wall_s:.0f} s wall.",
-        "",
-        "| method | cells with infeasible QPs | max infeasible fraction (at x, y) | "
-        "unsafe cells (min b < 0) | lowest min b [m^2] (at x, y) | cells with Remark 2 |",
-        "|---|---|---|---|---|---|",
-    ]
-    for method in result.methods:
-        cells = [c for c in result.cells if c.method == method]
-        worst_b = min(cells, key=lambda c: c.min_b)
-        unsafe = sum(c.unsafe for c in cells)
-        remark2 = sum(c.remark2_steps > 0 for c in cells)
-        if cells[0].has_qp:
-            infeasible = f"{sum(c.infeasible_steps > 0 for c in cells)} / {n_cells}"
-            worst_f = max(cells, key=lambda c: c.infeasible_fraction)
-            frac = f"{worst_f.infeasible_fraction:.3g} ({worst_f.x:.3g}, {worst_f.y:.3g})"
-        else:
-            infeasible = frac = "no QP"
-        lines.append(
-            f"| {method} | {infeasible} | {frac} | {unsafe} / {n_cells} | "
-            f"{worst_b.min_b:.4g} ({worst_b.x:.3g}, {worst_b.y:.3g}) | {remark2} / {n_cells} |"
-        )
-    return "\n".join(lines) + "\n"

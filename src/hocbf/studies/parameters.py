@@ -1,5 +1,6 @@
 """A study's randomised quantities: each family parameter with its domain, and the
-distributions a spec may give it (fixed, uniform, normal with optional truncation, choice).
+distributions a spec may give it (fixed, uniform, normal with optional truncation, choice,
+or a grid axis).
 
 A distribution samples from a ``numpy.random.Generator``; :meth:`support` is what it can
 draw, which the spec checks against the parameter's domain before any rollout runs.
@@ -8,6 +9,7 @@ draw, which the spec checks against the parameter's domain before any rollout ru
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -147,4 +149,32 @@ class Choice:
         return {"distribution": "choice", "values": list(self.options)}
 
 
-Distribution = Fixed | Uniform | Normal | Choice
+@dataclass(frozen=True)
+class Grid:
+    """One axis of a full-factorial grid: rollout i takes the value of grid point
+    ``i mod (the product of every axis's size)`` (:func:`grid_point`), drawing nothing."""
+
+    options: tuple[Number, ...]
+
+    def canonical(self) -> dict[str, Any]:
+        return {"distribution": "grid", "values": list(self.options)}
+
+
+Distribution = Fixed | Uniform | Normal | Choice | Grid
+
+
+def grid_size(parameters: Mapping[str, Distribution]) -> int:
+    """Points of the grid the ``Grid`` parameters span (1: none)."""
+    return math.prod(len(d.options) for d in parameters.values() if isinstance(d, Grid))
+
+
+def grid_point(parameters: Mapping[str, Distribution], index: int) -> dict[str, Number]:
+    """The grid values of rollout ``index``: axes in name order, the last varying fastest
+    (as ``itertools.product``), the grid repeated every :func:`grid_size` rollouts."""
+    axes = [(n, d.options) for n, d in sorted(parameters.items()) if isinstance(d, Grid)]
+    out: dict[str, Number] = {}
+    rest = index % grid_size(parameters)
+    for name, options in reversed(axes):
+        rest, k = divmod(rest, len(options))
+        out[name] = options[k]
+    return out

@@ -7,7 +7,8 @@ resolved, numbers as floats) whose SHA-256 identifies the study in its database.
 
 Rollout ``i`` draws its inputs from ``default_rng(SeedSequence(seed, spawn_key=(i,)))``,
 one parameter at a time in name order, so every backend and every resumed run samples
-the same inputs for the same index.
+the same inputs for the same index. Grid parameters draw nothing: rollout ``i`` takes grid
+point ``i`` modulo the grid's size (:func:`hocbf.studies.parameters.grid_point`).
 """
 
 from __future__ import annotations
@@ -32,10 +33,13 @@ from hocbf.studies.parameters import (
     Choice,
     Distribution,
     Fixed,
+    Grid,
     Normal,
     Number,
     Parameter,
     Uniform,
+    grid_point,
+    grid_size,
 )
 
 if sys.version_info >= (3, 11):
@@ -59,12 +63,14 @@ DISTRIBUTION_KEYS = {
     "uniform": ("low", "high"),
     "normal": ("mean", "std", "low", "high"),
     "choice": ("values",),
+    "grid": ("values",),
 }
 REQUIRED_KEYS = {
     "fixed": ("value",),
     "uniform": ("low", "high"),
     "normal": ("mean", "std"),
     "choice": ("values",),
+    "grid": ("values",),
 }
 # a truncated normal holding less probability than this is taken as a mistake
 MIN_NORMAL_MASS = 1e-9
@@ -124,12 +130,19 @@ class StudySpec:
         """The sampled inputs of rollout ``index`` (every parameter, in name order)."""
         if not 0 <= index < self.n_rollouts:
             raise IndexError(f"rollout index {index} outside 0..{self.n_rollouts - 1}")
-        return sample_inputs(self.parameters, self.rollout_seed(index))
+        return sample_inputs(self.parameters, self.rollout_seed(index), index)
 
 
-def sample_inputs(parameters: Mapping[str, Distribution], seed: int) -> dict[str, Number]:
+def sample_inputs(
+    parameters: Mapping[str, Distribution], seed: int, index: int = 0
+) -> dict[str, Number]:
+    """Every parameter's value: grid point ``index``, the others drawn in name order."""
     rng = np.random.default_rng(seed)
-    return {name: parameters[name].sample(rng) for name in sorted(parameters)}
+    grid = grid_point(parameters, index)
+    return {
+        name: grid[name] if name in grid else parameters[name].sample(rng)
+        for name in sorted(parameters)
+    }
 
 
 def load_spec(path: str | Path) -> StudySpec:
@@ -184,6 +197,12 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> StudySpec:
         p.name: _distribution(given[p.name], p, source) if p.name in given else _default(p)
         for p in family.parameters
     }
+    points = grid_size(parameters)
+    if n_rollouts % points:
+        raise StudySpecError(
+            f"{source}: n_rollouts: the grid parameters span {points} points; n_rollouts "
+            f"must be a multiple of that, got {n_rollouts}"
+        )
     supports = {name: _support(dist) for name, dist in parameters.items()}
     check_spec_sizes(source, family.horizon_parameters(), supports, n_rollouts * len(methods))
     return StudySpec(
@@ -218,7 +237,7 @@ def _support(dist: Distribution) -> tuple[float, float]:
     """The smallest and largest value ``dist`` can draw."""
     if isinstance(dist, Fixed):
         return dist.value, dist.value
-    if isinstance(dist, Choice):
+    if isinstance(dist, (Choice, Grid)):
         return min(dist.options), max(dist.options)
     return dist.support()
 
@@ -273,8 +292,9 @@ def _distribution(value: Any, param: Parameter, source: str) -> Distribution:
             raise StudySpecError(f"{source}: {field}: a {kind} distribution needs '{key}'")
     if kind == "fixed":
         return _fixed(value["value"], param, f"{field}.value", source)
-    if kind == "choice":
-        return _choice(value["values"], param, f"{field}.values", source)
+    if kind in ("choice", "grid"):
+        options = _choice(value["values"], param, f"{field}.values", source)
+        return options if kind == "choice" else Grid(options.options)
     if param.integer:
         raise StudySpecError(
             f"{source}: {field}: '{param.name}' is an integer parameter; give a fixed "

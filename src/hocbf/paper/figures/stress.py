@@ -21,7 +21,7 @@ from matplotlib.colors import Colormap, Normalize, TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from hocbf.paper.stress import StressResult
+from hocbf.paper.stress_report import StressResult
 from hocbf.plotting.style import PlotError, checked_axes, method_style, root_figure
 
 ANNOTATE_MAX_GRID = 8  # write each cell's value when neither axis has more points
