@@ -48,7 +48,7 @@ def _authority(args: argparse.Namespace) -> int:
             print(f"hocbf stress: unknown method(s) {bad}; valid: {sorted(known)}", file=sys.stderr)
             return 2
         methods = {s: tuple(m for m in ms if m in args.methods) for s, ms in methods.items()}
-    records, wall = authority.run_authority(workers=args.workers, methods=methods)
+    records, wall = authority.run_authority(workers=args.workers, methods=methods, db_dir=args.out)
     csv_path = authority_report.write_csv(records, args.out / "authority.csv")
     md = args.out / "authority_summary.md"
     md.write_text(authority_report.summary_markdown(records, wall))
