@@ -87,7 +87,7 @@ def main() -> None:
     for name, c in run(args.n, args.seed).items():
         print(f"{name:14s} " + ", ".join(f"{k}: {v}" for k, v in sorted(c.items())))
     if args.poly_systems:
-        from hocbf.bench import fuzz_poly
+        from benchmarks import fuzz_poly
 
         for name, c in fuzz_poly.run(args.poly_systems, 200, args.seed).items():
             print(f"poly {name:14s} " + ", ".join(f"{k}: {v}" for k, v in sorted(c.items())))

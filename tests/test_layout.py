@@ -1,6 +1,7 @@
 """The library core never imports the paper's apparatus or the tools built around it."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -65,19 +66,72 @@ def test_the_paper_families_are_registered_by_entry_point_only():
     assert families == {
         "arm": "hocbf.paper.families:ARM",
         "point_mass": "hocbf.paper.families:POINT_MASS",
+        "stress_speed_bound": "hocbf.paper.stress:SPEED_BOUND",
+        "stress_obstacle": "hocbf.paper.stress:OBSTACLE",
+        "stress_authority_arm": "hocbf.paper.authority:ARM",
+        "stress_authority_point_mass": "hocbf.paper.authority:POINT_MASS",
     }
     registry = (SRC / "studies" / "registry.py").read_text()
     assert '"arm"' not in registry and "FAMILIES" not in registry
 
 
 def test_no_test_harness_ships_in_the_package():
-    harnesses = ("bad_inputs", "fuzz_", "poly_systems")
+    harnesses = ("bad_inputs", "fuzz_", "poly_systems", "reference_", "oracle")
     shipped = [
         str(path.relative_to(SRC))
         for path in sorted(SRC.rglob("*.py"))
         if path.stem.startswith(harnesses)
     ]
     assert shipped == []
+
+
+def _modules_imported_by(path: Path) -> set[str]:
+    """Dotted modules ``path`` imports, ``from a import b`` counted as ``a`` and ``a.b``."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def test_every_bench_module_is_run_by_hocbf_bench():
+    """bench/ holds what `hocbf bench` runs: each module is imported by another module of
+    the package; a stand-alone benchmark script belongs to the checkout's benchmarks/."""
+    imported = {
+        name for path in SRC.rglob("*.py") for name in _modules_imported_by(path)
+    }  # fmt: skip
+    alone = [
+        f"bench/{path.name}"
+        for path in sorted((SRC / "bench").glob("*.py"))
+        if path.stem != "__init__" and f"hocbf.bench.{path.stem}" not in imported
+    ]
+    assert alone == []
+
+
+def test_process_pools_and_progress_bars_live_in_studies():
+    """One process pool (studies/backends.py) and one progress bar (studies/progress.py):
+    a sweep elsewhere runs as a study, not on a pool or a rate/ETA display of its own."""
+    offenders = []
+    for path in sorted(SRC.rglob("*.py")):
+        where = path.relative_to(SRC)
+        if where.parts[0] == "studies":
+            continue
+        tree = ast.parse(path.read_text())
+        offenders += [
+            f"{where} imports {name}"
+            for name in _modules_imported_by(path)
+            if name.split(".")[0] in ("concurrent", "multiprocessing")
+        ]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef) and "progress" in node.name.lower():
+                offenders.append(f"{where} defines {node.name}")
+            text = node.value if isinstance(node, ast.Constant) else None
+            if isinstance(text, str) and re.search(r"\bETA\b", text):
+                offenders.append(f"{where} writes an ETA")
+    assert offenders == []
 
 
 def _definitions(name: str) -> list[str]:

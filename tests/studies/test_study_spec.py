@@ -79,7 +79,7 @@ def test_the_identity_ignores_how_numbers_are_written_but_not_what_they_are():
         (params(u_max={"distribution": "gamma"}), r"parameters\.u_max\.distribution: unknown"),
         (params(u_max={"low": 1}), r"parameters\.u_max: missing 'distribution'"),
         (params(u_max={"distribution": "uniform", "low": 1}), r"u_max: .*needs 'high'"),
-        (spec(family="boat"), r"family: unknown family 'boat'; valid: \['arm', 'point_mass'\]"),
+        (spec(family="boat"), r"family: unknown family 'boat'; valid: \['arm', 'point_mass'"),
         (spec(seed=1.5), r"seed: expected an integer, got float 1\.5"),
         (spec(seed=-1), r"seed: must be >= 0"),
         (spec(n_rollouts=0), r"n_rollouts: must be >= 1"),

@@ -1,6 +1,6 @@
 """Graph sizes, build/compile times and C evaluation times of robot barriers (hocbf.robots).
 
-    python -m hocbf.bench.robot_graphs [--n 2000] [--chains 2,4,7,10,14] [--compile-chains 2,7]
+    python -m benchmarks.robot_graphs [--n 2000] [--chains 2,4,7,10,14] [--compile-chains 2,7]
                                 [--plot docs/img/robots_graph_size.png]
 
 Part 1, the 7-DOF Panda of tests/robots/data: SX instruction counts of M, f/g, the

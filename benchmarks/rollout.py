@@ -1,7 +1,7 @@
 """Per-step time of hocbf.rollout (JIT and virtual machine) against hocbf.simulate.
 
-    python -m hocbf.bench.rollout [--repeats 5] [--scenarios case1 case2] [--batch 8]
-    python -m hocbf.bench.rollout --survey     # every scenario x method against simulate
+    python -m benchmarks.rollout [--repeats 5] [--scenarios case1 case2] [--batch 8]
+    python -m benchmarks.rollout --survey     # every scenario x method against simulate
 
 For each scenario (method "proposed", full horizon): the build time of the compiled step
 (JIT: code generation + gcc -O2; VM: graph construction), the median over repeats of the

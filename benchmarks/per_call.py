@@ -1,6 +1,6 @@
 """Median and p99 per-call time of the hot calls on the double integrator and the arm.
 
-    python -m hocbf.bench.per_call [--n 10000]
+    python -m benchmarks.per_call [--n 10000]
 
 Each filter is timed on its compiled path (the default) and on the general path (the
 VM terms, a QP object and solve_qp), plus the infeasible and Remark 2 steps. Run on a
