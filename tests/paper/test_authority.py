@@ -6,16 +6,7 @@ import pytest
 
 from hocbf.paper import authority
 from hocbf.paper.authority import Cell, cells, requirement, run_authority
-from hocbf.paper.authority_report import summary_markdown, wilson
-
-
-@pytest.mark.parametrize(
-    ("k", "n", "lo", "hi"),
-    [(0, 10, 0.0, 0.27753), (5, 10, 0.23659, 0.76341), (10, 10, 0.72247, 1.0)],
-)
-def test_wilson_interval_matches_the_closed_form_values(k, n, lo, hi):
-    got = wilson(k, n)
-    assert got[0] == pytest.approx(lo, abs=1e-5) and got[1] == pytest.approx(hi, abs=1e-5)
+from hocbf.paper.authority_report import summary_markdown
 
 
 def test_grid_spans_ratios_below_one_to_above_ten():

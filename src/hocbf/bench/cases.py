@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -92,24 +93,19 @@ def type2(p: Problem) -> Type2Filter:
     return Type2Filter(filters, activation=[edge] * len(filters))
 
 
-def general_plain(p: Problem) -> Step:
-    flt = plain(p)
+def general(make: Callable[[Problem], Any]) -> Callable[[Problem], Step]:
+    """The general path of ``make``'s filter: a QP object per step, solved by solve_qp."""
 
-    def run(t: float, x: np.ndarray, u_nom: np.ndarray):
-        qp = flt.build_qp(t, x, u_nom)
-        return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
+    def build(p: Problem) -> Step:
+        flt = make(p)
 
-    return run
+        def run(t: float, x: np.ndarray, u_nom: np.ndarray):
+            qp = flt.build_qp(t, x, u_nom)
+            return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
 
+        return run
 
-def general_feasibility(p: Problem) -> Step:
-    flt = feasibility(p)
-
-    def run(t: float, x: np.ndarray, u_nom: np.ndarray):
-        qp = flt.build_qp(t, x, u_nom)
-        return FilterResult(*interpret(qp, solve_qp(qp, "daqp"), flt.on_infeasible, {}), {})
-
-    return run
+    return build
 
 
 def _rows(p: Problem, kind: str) -> reference.Rows:
@@ -195,9 +191,9 @@ CASES: list[Case] = [
     # the solver call alone, on the same QPs
     Case("arm1", "feasibility", "daqp.solve only", raw_daqp),
     # the general path (what every step cost before the compiled path)
-    Case("di1", "plain", GENERAL_IMPL, general_plain),
-    Case("di1", "feasibility", GENERAL_IMPL, general_feasibility),
-    Case("arm1", "feasibility", GENERAL_IMPL, general_feasibility),
+    Case("di1", "plain", GENERAL_IMPL, general(plain)),
+    Case("di1", "feasibility", GENERAL_IMPL, general(feasibility)),
+    Case("arm1", "feasibility", GENERAL_IMPL, general(feasibility)),
     # reference implementations of the same QPs
     Case("di1", "plain", "numpy + quadprog", with_quadprog("plain"), ("quadprog",)),
     Case("di1", "plain", "cvxpy", with_cvxpy("plain"), ("cvxpy",)),

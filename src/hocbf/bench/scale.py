@@ -110,38 +110,3 @@ def scale_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                         "limit_s": N256_COMPILE_S,
                         "met": bool(r["compile_s"] <= N256_COMPILE_S)})  # fmt: skip
     return out
-
-
-def plot_scale(rows: list[dict[str, Any]], path: str, main: dict[str, Any] | None = None) -> None:
-    """SX instructions, step time (with daqp.solve alone) and cold compile time against N,
-    both filters (log-log). ``main``: optional {filter: {"instructions": [(N, count)],
-    "compile": [(N, s)], "step": [(N, us)]}} of the one-inlined-function step to compare."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(12.0, 3.6))
-    panels = (("instructions", "instructions", "SX instructions"),
-              ("median_us", "step", "flt.solve median [us]"),
-              ("compile_s", "compile", "cold compile [s]"))  # fmt: skip
-    for kind, color in (("plain", "C0"), ("feasibility", "C1")):
-        own = sorted((r["barriers"], r) for r in rows if r["filter"] == kind)
-        n = [b for b, _ in own]
-        label = "QP (13)" if kind == "plain" else "QP (20)"
-        for ax, (key, main_key, _) in zip(axes, panels, strict=True):
-            ax.loglog(n, [r[key] for _, r in own], "o-", color=color, label=label)
-            pts = (main or {}).get(kind, {}).get(main_key)
-            if pts:
-                m = np.array(pts, dtype=float)
-                ax.loglog(m[:, 0], m[:, 1], "s--", color=color, alpha=0.5,
-                          label=f"{label}, main (one inlined function)")  # fmt: skip
-        axes[1].loglog(n, [r["daqp_median_us"] for _, r in own], "x:", color=color,
-                       label=f"{label}: daqp.solve alone")  # fmt: skip
-    for ax, (_, _, what) in zip(axes, panels, strict=True):
-        ax.set_xlabel("discs N")
-        ax.set_ylabel(what)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -29,7 +29,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from hocbf.core.compile_cache import private_dir
+from hocbf.core.compile_cache import fd_unsafe_reason, private_dir
 
 MAGIC = b"HOCBFLIB"
 TRAILER = struct.Struct(f"<{len(MAGIC)}sQ32s")  # magic, code size [bytes], SHA-256 of code
@@ -63,15 +63,6 @@ _OPEN: dict[tuple[int, int, int, int], OpenLibrary] = {}
 def seal(code: bytes) -> bytes:
     """``code`` with its trailer (see the module docstring)."""
     return code + TRAILER.pack(MAGIC, len(code), hashlib.sha256(code).digest())
-
-
-def fd_unsafe_reason(info: os.stat_result, path: Path) -> str | None:
-    """Why the file or folder of status ``info`` (from ``fstat``) must not be trusted."""
-    if hasattr(os, "getuid") and info.st_uid != os.getuid():
-        return f"{path} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
-    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"{path} is writable by group or others (mode {stat.S_IMODE(info.st_mode):o})"
-    return None
 
 
 def _open_nofollow(path: Path, flags: int, dir_fd: int | None = None) -> int:

@@ -79,9 +79,6 @@ class Power:
         return self.gain * self.exponent * np.abs(s) ** (self.exponent - 1)
 
 
-ClassK = Linear | Power
-
-
 def check_class_k(alpha: Any, name: str = "alpha") -> Any:
     """Check that ``alpha`` behaves as an extended class-K function; raise otherwise.
 

@@ -44,6 +44,11 @@ def unsafe_reason(path: Path) -> str | None:
     info = os.lstat(path)
     if stat.S_ISLNK(info.st_mode):
         return f"{path} is a symlink"
+    return fd_unsafe_reason(info, path)
+
+
+def fd_unsafe_reason(info: os.stat_result, path: Path) -> str | None:
+    """Why the file or folder of status ``info`` (from ``fstat``) must not be trusted."""
     if hasattr(os, "getuid") and info.st_uid != os.getuid():
         return f"{path} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
     if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):

@@ -11,25 +11,15 @@ from pathlib import Path
 import numpy as np
 
 from hocbf.paper.authority import RunRecord
-
-Z95 = 1.959963984540054  # two-sided 95 % normal quantile
-
-
-def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval (lo, hi) of a binomial proportion; (0, 1) for n = 0."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+from hocbf.studies.summary import wilson_interval
 
 
 def rate(successes: int, n: int) -> str:
     """``k/n [lo, hi] %``: the count and its 95 % Wilson interval in percent."""
-    lo, hi = wilson(successes, n)
-    return f"{successes}/{n} [{100 * lo:.2f}, {100 * hi:.2f}] %" if n else "-"
+    if not n:
+        return "-"
+    lo, hi = wilson_interval(successes, n)
+    return f"{successes}/{n} [{100 * lo:.2f}, {100 * hi:.2f}] %"
 
 
 def write_csv(records: Sequence[RunRecord], path: str | Path) -> Path:

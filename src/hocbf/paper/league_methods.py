@@ -86,11 +86,6 @@ def _linear(gain: float):
     return Linear(gain)
 
 
-def _first(info: dict, key: str) -> np.ndarray | None:
-    value = info.get(key)
-    return None if value is None or len(value) == 0 else np.asarray(value[0], dtype=float)
-
-
 def certified(method: str, metrics: dict) -> bool | None:
     """Whether x0 lies in ``method``'s own certified set (None: the method has none), from
     a row's metrics: ``start`` (the family's start margins: ``psi_x0`` the min of every b_i

@@ -34,7 +34,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from hocbf.qp.problem import QP, ROW_NORM_FLOOR, row_scales
+from hocbf.qp.problem import QP, row_scales
 
 EPS = float(np.finfo(float).eps)
 # Tolerances handed to HiGHS, well below PRIMAL_TOL so the certificate decides it.
@@ -217,6 +217,3 @@ def closed_form_margin(A: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: n
     spread = np.maximum(np.abs(np.where(np.isfinite(lower), lower, 0.0)),
                         np.abs(np.where(np.isfinite(upper), upper, 0.0)))  # fmt: skip
     return gamma(k + n) * (float(y @ np.abs(c)) + float((y @ np.abs(A)) @ spread))
-
-
-ZERO_ROW = ROW_NORM_FLOOR  # re-exported for the symbolic form (hocbf.qp.measure)

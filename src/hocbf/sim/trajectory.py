@@ -259,14 +259,6 @@ def _arrays_equal(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
     return bool(np.array_equal(a, b))
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return repr(value)
-
-
 def infeasible_steps(traj: Trajectory) -> np.ndarray:
     """(N,) bool: steps whose QP was certified infeasible (a Type-2 overlap counts when its
     joint QP was)."""

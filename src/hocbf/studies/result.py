@@ -90,7 +90,8 @@ class StudyResult:
             "min_b": [float(v) for v in self.min_b],
             "infeasible_qps": int(infeasible_steps(traj).sum()),
             "fallback_steps": int(np.sum(fallback == 1)) if fallback is not None else 0,
-            "remark2_steps": int(np.sum(remark2 == 1)) if remark2 is not None else 0,
+            # steps where Remark 2 fired for any barrier (a Type-2 run reports each one's)
+            "remark2_steps": steps_with(remark2),
             **{name: _optional(info.get(k), how) for name, (k, how) in OPTIONAL_METRICS.items()},
             "max_abs_u": float(np.abs(traj.u).max()),
             "wall_s": float(traj.metadata.get("wall_s", np.nan)),
@@ -107,11 +108,19 @@ GENERIC_METRICS = frozenset(
 )
 
 
+def steps_with(flags: np.ndarray | None) -> int:
+    """Steps at which any of a step's flags (N,) or (N, k) is 1."""
+    if flags is None:
+        return 0
+    flags = np.asarray(flags)
+    return int(np.any(flags.reshape(len(flags), -1) == 1, axis=1).sum())
+
+
 def _optional(values: np.ndarray | None, how: str) -> float | int | None:
     if values is None:
         return None
     if how == "count":
-        return int(np.sum(values == 1))
+        return steps_with(values)
     finite = values[np.isfinite(values)]
     if not finite.size:
         return None

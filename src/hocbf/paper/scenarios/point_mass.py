@@ -50,8 +50,8 @@ from hocbf.filters.slack_filter import SlackHOCBFFilter
 from hocbf.filters.type2_filter import Type2Filter
 from hocbf.models.double_integrator import disc_obstacle
 from hocbf.paper.scenarios.arm import BarrierParams
-from hocbf.paper.scenarios.metrics import run_metrics
-from hocbf.paper.scenarios.run_result import Obstacle, RunResult, infeasible_steps
+from hocbf.paper.scenarios.metrics import measured_run
+from hocbf.paper.scenarios.run_result import Obstacle, RunResult
 from hocbf.paper.scenarios.runner import hermite_between
 from hocbf.sim.simulate import simulate
 from hocbf.sim.trajectory import Trajectory
@@ -283,34 +283,6 @@ def run_point_mass(scenario: PointMassScenario, method: str) -> RunResult:
 def measure_point_mass(scenario: PointMassScenario, method: str, traj: Trajectory) -> RunResult:
     """The metrics of ``traj``, a run of ``scenario`` under ``method`` (from any engine)."""
     p, v = traj.x[:, :2], traj.x[:, 2:]
-    between = hermite_between(p, v, scenario.dt)
-    b = _discs(p, scenario.obstacles)
-    b_between = np.vstack([b, _discs(between, scenario.obstacles)])
-    psi1 = np.column_stack([_psi1(bar, traj.x) for bar in scenario.position_barriers])
     goal = np.broadcast_to(np.asarray(scenario.goal, dtype=float), p.shape)
-    metrics = run_metrics(traj, b_between, psi1, goal, infeasible_steps(traj))
-    lower, upper = (np.tile(v, (traj.n_steps, 1)) for v in scenario.bounds().at(0.0))
-    return RunResult(
-        scenario=scenario.name,
-        method=method,
-        trajectory=traj,
-        obstacles=scenario.obstacles,
-        b=b,
-        psi1=psi1,
-        ee=p,
-        ee_ref=goal,
-        lower=lower,
-        upper=upper,
-        metrics=metrics,
-    )
-
-
-def _discs(p: np.ndarray, obstacles) -> np.ndarray:
-    """(K, n_obstacles) |p - c|^2 - r^2 at each row of p (K, 2)."""
-    return np.column_stack(
-        [np.sum((p - np.asarray(o.center)) ** 2, axis=1) - o.radius**2 for o in obstacles]
-    )
-
-
-def _psi1(barrier: HOCBF, x: np.ndarray) -> np.ndarray:
-    return barrier.psi_samples(x)[:, 1]
+    between = hermite_between(p, v, scenario.dt)
+    return measured_run(scenario, method, traj, (p, between), (goal, goal))

@@ -11,8 +11,8 @@ import numpy as np
 
 from hocbf.core.compiled import BufferedMap
 from hocbf.paper.scenarios.arm import ArmScenario
-from hocbf.paper.scenarios.metrics import run_metrics
-from hocbf.paper.scenarios.run_result import RunResult, infeasible_steps
+from hocbf.paper.scenarios.metrics import measured_run
+from hocbf.paper.scenarios.run_result import RunResult
 from hocbf.sim.simulate import simulate
 from hocbf.sim.trajectory import Trajectory
 from hocbf.studies.result import HERMITE_FRACTIONS
@@ -42,35 +42,9 @@ def measure(scenario: ArmScenario, method: str, traj: Trajectory) -> RunResult:
     """The metrics of ``traj``, a run of ``scenario`` under ``method`` (from any engine)."""
     q, qd = traj.x[:, :3], traj.x[:, 3:]
     ee = _end_effector(scenario, q)
+    ee_between = _end_effector(scenario, hermite_between(q, qd, scenario.dt))
     q_ref, ee_ref = _reference_path(scenario.arm, scenario.reference(), traj.t.tobytes())
-    b = np.column_stack([_disc(ee, o.center, o.radius) for o in scenario.obstacles])
-    between = hermite_between(q, qd, scenario.dt)
-    ee_between = _end_effector(scenario, between)
-    b_between = np.vstack(
-        [b, np.column_stack([_disc(ee_between, o.center, o.radius) for o in scenario.obstacles])]
-    )
-    # a scenario whose barriers take runtime parameters says them in ``params``
-    params = getattr(scenario, "params", None) or {}
-    psi1 = np.column_stack(
-        [_psi1(bar, traj.x, params.get(bar.name)) for bar in scenario.position_barriers]
-    )
-    bounds = scenario.bounds()
-    lower, upper = (np.array(v) for v in zip(*(bounds.at(t) for t in traj.t[:-1]), strict=True))
-    infeasible = infeasible_steps(traj)
-    metrics = run_metrics(traj, b_between, psi1, q_ref, infeasible)
-    return RunResult(
-        scenario=scenario.name,
-        method=method,
-        trajectory=traj,
-        obstacles=scenario.obstacles,
-        b=b,
-        psi1=psi1,
-        ee=ee,
-        ee_ref=ee_ref,
-        lower=lower,
-        upper=upper,
-        metrics=metrics,
-    )
+    return measured_run(scenario, method, traj, (ee, ee_between), (q_ref, ee_ref))
 
 
 def _end_effector(scenario: ArmScenario, q: np.ndarray) -> np.ndarray:
@@ -98,14 +72,6 @@ def _end_effector_map(model: Any, n: int) -> BufferedMap:
     thousands of runs of one arm (and building the map costs more than evaluating it)."""
     sym = ca.SX.sym("q", 3)
     return BufferedMap(ca.Function("ee", [sym], [model.end_effector(sym)]), n)
-
-
-def _disc(ee: np.ndarray, center: tuple[float, float], radius: float) -> np.ndarray:
-    return np.sum((ee - np.asarray(center)) ** 2, axis=1) - radius**2
-
-
-def _psi1(barrier, x: np.ndarray, params=None) -> np.ndarray:
-    return barrier.psi_samples(x, params=params)[:, 1]
 
 
 def hermite_between(q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
