@@ -32,9 +32,9 @@ def _split(split) -> str:
 
 
 def cell_row(c: Cell) -> str:
-    feasible = "no QP" if c.method == "unfiltered" else c.feasible.text()
+    feasible = "no QP" if c.method == "unfiltered" else str(c.feasible)
     return (
-        f"| {lm.LABELS.get(c.method, c.method)} | {feasible} | {c.safe.text()} "
+        f"| {lm.LABELS.get(c.method, c.method)} | {feasible} | {c.safe} "
         f"| {_g(c.min_b)} | {_g(c.intervention)} | {_g(c.u_jump_max)} "
         f"| {_g(c.step_p50_us)} / {_g(c.step_p99_us)} | {_split(c.inside)} "
         f"| {_split(c.outside)} | {c.engine} |"

@@ -24,7 +24,7 @@ from hocbf.studies.backends import LocalBackend
 from hocbf.studies.run import run_study
 from hocbf.studies.spec import parse_spec
 from hocbf.studies.store import StudyStore
-from hocbf.studies.summary import wilson_interval
+from hocbf.studies.summary import Rate
 
 # rows written by the last run_league per benchmark (0: every row was in the database)
 WRITTEN: dict[str, int] = {}
@@ -47,22 +47,6 @@ class Benchmark:
         if quick:
             data["n_rollouts"] = self.quick_rollouts
         return data
-
-
-@dataclass(frozen=True)
-class Rate:
-    k: int
-    n: int
-
-    @property
-    def interval(self) -> tuple[float, float]:
-        return wilson_interval(self.k, self.n) if self.n else (math.nan, math.nan)
-
-    def text(self) -> str:
-        if not self.n:
-            return "-"
-        lo, hi = self.interval
-        return f"{100 * self.k / self.n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] ({self.k}/{self.n})"
 
 
 @dataclass(frozen=True)

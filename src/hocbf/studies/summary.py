@@ -47,20 +47,22 @@ def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class Rate:
-    """k of n, with its Wilson 95 % interval."""
+    """k of n, with its Wilson 95 % interval (NaN, and "-" as text, for n = 0)."""
 
     k: int
     n: int
 
     @property
     def value(self) -> float:
-        return self.k / self.n
+        return self.k / self.n if self.n else math.nan
 
     @property
     def interval(self) -> tuple[float, float]:
-        return wilson_interval(self.k, self.n)
+        return wilson_interval(self.k, self.n) if self.n else (math.nan, math.nan)
 
     def __str__(self) -> str:
+        if not self.n:
+            return "-"
         lo, hi = self.interval
         return f"{100 * self.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] ({self.k}/{self.n})"
 
