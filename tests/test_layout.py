@@ -12,12 +12,14 @@ OUTSIDE = ("hocbf.paper", "hocbf.studies", "hocbf.bench", "hocbf.plotting", "hoc
 
 
 def _imports(path: Path) -> set[str]:
+    """Dotted modules ``path`` imports, ``from a import b`` counted as ``a`` and ``a.b``."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module:
             names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
     return names
 
 
@@ -85,23 +87,11 @@ def test_no_test_harness_ships_in_the_package():
     assert shipped == []
 
 
-def _modules_imported_by(path: Path) -> set[str]:
-    """Dotted modules ``path`` imports, ``from a import b`` counted as ``a`` and ``a.b``."""
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module)
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return names
-
-
 def test_every_bench_module_is_run_by_hocbf_bench():
     """bench/ holds what `hocbf bench` runs: each module is imported by another module of
     the package; a stand-alone benchmark script belongs to the checkout's benchmarks/."""
     imported = {
-        name for path in SRC.rglob("*.py") for name in _modules_imported_by(path)
+        name for path in SRC.rglob("*.py") for name in _imports(path)
     }  # fmt: skip
     alone = [
         f"bench/{path.name}"
@@ -122,7 +112,7 @@ def test_process_pools_and_progress_bars_live_in_studies():
         tree = ast.parse(path.read_text())
         offenders += [
             f"{where} imports {name}"
-            for name in _modules_imported_by(path)
+            for name in _imports(path)
             if name.split(".")[0] in ("concurrent", "multiprocessing")
         ]
         for node in ast.walk(tree):
