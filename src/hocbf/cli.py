@@ -78,12 +78,18 @@ def _stress(args: argparse.Namespace) -> int:
     from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep
     from hocbf.paper.stress_report import summary_markdown, write_csv
     from hocbf.plotting import save
+    from hocbf.studies.backends import LocalBackend
 
     try:
         sweeps = list(SWEEPS) if args.sweep == "all" else [get_sweep(args.sweep).name]
         options = (args.grid, args.methods, args.workers, args.duration)
-        # each sweep's study database goes to --out: a re-run with the same options resumes
-        results = [run_sweep(name, *options, db_dir=args.out) for name in sweeps]
+        # one pool for every sweep; each sweep's study database goes to --out (a re-run
+        # with the same options resumes it)
+        pool = LocalBackend(args.workers, persistent=True)
+        try:
+            results = [run_sweep(name, *options, db_dir=args.out, executor=pool) for name in sweeps]
+        finally:
+            pool.close()
     except (HocbfError, ValueError) as err:
         print(f"hocbf stress: {err}", file=sys.stderr)
         return 2

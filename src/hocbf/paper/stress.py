@@ -281,6 +281,7 @@ def run_sweep(
     duration: float | None = None,
     stream: TextIO | None = sys.stderr,
     db_dir: str | Path | None = None,
+    executor: Any = None,
 ) -> StressResult:
     """Run every cell of a ``grid`` x ``grid`` sweep with every method, as a study.
 
@@ -294,6 +295,8 @@ def run_sweep(
         stream: where the study's progress bar goes; None for silence.
         db_dir: the folder of the study database, ``stress_<sweep>-<spec hash>.sqlite`` (a
             re-run with the same arguments resumes it); None: a temporary one, deleted after.
+        executor: a studies backend to run on instead of a new pool of ``workers`` (e.g.
+            one persistent :class:`~hocbf.studies.backends.LocalBackend` for several sweeps).
 
     Raises:
         ValueError: a bad argument, or a cell that could not run (its message).
@@ -311,7 +314,7 @@ def run_sweep(
         folder = Path(scratch if db_dir is None else db_dir)
         path = folder / f"stress_{sweep.name}-{spec.digest()[:12]}.sqlite"
         out = io.StringIO() if stream is None else stream
-        wall = run_study(spec, path, workers=workers, stream=out).wall_s
+        wall = run_study(spec, path, workers=workers, stream=out, executor=executor).wall_s
         with StudyStore.open(path) as store:
             rows = store.rows()
     return stress_result(sweep, spec, methods, rows, wall)
