@@ -48,7 +48,7 @@ def _authority(args: argparse.Namespace) -> int:
             print(f"hocbf stress: unknown method(s) {bad}; valid: {sorted(known)}", file=sys.stderr)
             return 2
         methods = {s: tuple(m for m in ms if m in args.methods) for s, ms in methods.items()}
-    records, wall = authority.run_authority(workers=args.workers, methods=methods)
+    records, wall = authority.run_authority(workers=args.workers, methods=methods, db_dir=args.out)
     csv_path = authority_report.write_csv(records, args.out / "authority.csv")
     md = args.out / "authority_summary.md"
     md.write_text(authority_report.summary_markdown(records, wall))
@@ -73,16 +73,24 @@ def _league(args: argparse.Namespace) -> int:
 def _stress(args: argparse.Namespace) -> int:
     if args.sweep == "authority":
         return _authority(args)
+    from hocbf.errors import HocbfError
     from hocbf.paper.figures.stress import STRESS_METRICS, plot_stress_map
-    from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep, summary_markdown, write_csv
+    from hocbf.paper.stress import SWEEPS, get_sweep, run_sweep
+    from hocbf.paper.stress_report import summary_markdown, write_csv
     from hocbf.plotting import save
+    from hocbf.studies.backends import LocalBackend
 
     try:
         sweeps = list(SWEEPS) if args.sweep == "all" else [get_sweep(args.sweep).name]
-        results = [
-            run_sweep(name, args.grid, args.methods, args.workers, args.duration) for name in sweeps
-        ]
-    except ValueError as err:
+        options = (args.grid, args.methods, args.workers, args.duration)
+        # one pool for every sweep; each sweep's study database goes to --out (a re-run
+        # with the same options resumes it)
+        pool = LocalBackend(args.workers, persistent=True)
+        try:
+            results = [run_sweep(name, *options, db_dir=args.out, executor=pool) for name in sweeps]
+        finally:
+            pool.close()
+    except (HocbfError, ValueError) as err:
         print(f"hocbf stress: {err}", file=sys.stderr)
         return 2
     text = ["# hocbf stress: summary", ""]
