@@ -135,7 +135,12 @@ class Compilable:
         The digest of the serialised law Function plus the reference (table bytes; a
         callable reference by identity, since its numbers cannot be read off it).
         """
-        digest = hashlib.sha256(self.function.serialize().encode()).hexdigest()
+        # the serialised law is hashed once per Function (tens of us; every rollout asks)
+        memo = self.__dict__.get("_digest")
+        if memo is None or memo[0] is not self.function:
+            text = self.function.serialize().encode()
+            memo = self._digest = (self.function, hashlib.sha256(text).hexdigest())
+        digest = memo[1]
         if self._table is not None:
             table = b"".join(a.tobytes() + str(a.shape).encode() for a in self._table)
             ref: tuple = ("table", hashlib.sha256(table).hexdigest())

@@ -72,18 +72,21 @@ class PID:
         ``evaluate`` when it has one).
         """
         t = np.asarray(t, dtype=float)
+        n = self.n
+        out = np.empty((len(t), 4 * n))
         evaluate = getattr(self.reference, "evaluate", None)
         if evaluate is not None:
-            q_d, qd_d = (np.asarray(v, dtype=float) for v in evaluate(t))
+            out[:, :n], out[:, n : 2 * n] = evaluate(t)
         else:
             pairs = [self.reference(float(ti)) for ti in t]
-            q_d = np.array([p[0] for p in pairs], dtype=float).reshape(len(t), self.n)
-            qd_d = np.array([p[1] for p in pairs], dtype=float).reshape(len(t), self.n)
+            out[:, :n] = np.array([p[0] for p in pairs], dtype=float).reshape(len(t), n)
+            out[:, n : 2 * n] = np.array([p[1] for p in pairs], dtype=float).reshape(len(t), n)
         if self.bounds.is_time_varying:
             lo, hi = (np.array(v) for v in zip(*(self.bounds.at(ti) for ti in t), strict=True))
         else:
-            lo, hi = (np.broadcast_to(v, (len(t), self.n)) for v in self.bounds.at(0.0))
-        return np.hstack([q_d, qd_d, lo, hi])
+            lo, hi = self.bounds.at(0.0)
+        out[:, 2 * n : 3 * n], out[:, 3 * n :] = lo, hi
+        return out
 
     def compiled_step(self, x: ca.SX, z: ca.SX, w: ca.SX, dt: float) -> tuple[ca.SX, ca.SX]:
         """(u_nom, z_next) as CasADi expressions of x (2 n,), z (n,) and a schedule row w.

@@ -49,8 +49,13 @@ class QuinticReference:
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q_d, qd_d) at every time in t (N,), each (N, n): ``__call__`` vectorised."""
-        r = np.clip(np.asarray(t, dtype=float) / self.duration, 0.0, 1.0)[:, None]
-        s = r**3 * (10 - 15 * r + 6 * r**2)
-        ds = 30 * r**2 * (1 - r) ** 2 / self.duration
-        q0, q1 = np.asarray(self.q_start), np.asarray(self.q_goal)
-        return q0 + (q1 - q0) * s, (q1 - q0) * ds
+        # clip as maximum/minimum (the same numbers at half the call cost); r**2 and
+        # q_goal - q_start computed once
+        r = np.minimum(np.maximum(np.asarray(t, dtype=float) / self.duration, 0.0), 1.0)
+        r = r[:, None]
+        r2 = r**2
+        s = r**3 * (10 - 15 * r + 6 * r2)
+        ds = 30 * r2 * (1 - r) ** 2 / self.duration
+        q0 = np.asarray(self.q_start)
+        dq = np.asarray(self.q_goal) - q0
+        return q0 + dq * s, dq * ds

@@ -85,12 +85,15 @@ class Diagnostics:
         return {name: read(v, a) for name, read in readers}
 
     def decode_rows(self, values: np.ndarray) -> dict[str, np.ndarray]:
-        """Per-step arrays from an (L, size) block of diagnostics rows (a rollout chunk)."""
-        out: dict[str, np.ndarray] = {}
-        for e in self.entries.values():
-            v = values[:, e.start : e.start + e.size]
-            out[e.name] = _typed(e, v[:, 0] if e.scalar else v)
-        return out
+        """Per-step arrays from an (L, size) block of diagnostics rows (a rollout chunk).
+
+        Float entries are views of ``values`` (the caller copies them into its columns);
+        the others are new arrays. Each entry's row reader is made once.
+        """
+        readers = self.__dict__.get("_row_readers")
+        if readers is None:
+            readers = self._row_readers = [(e.name, _row_reader(e)) for e in self.entries.values()]
+        return {name: read(values) for name, read in readers}
 
 
 def _reader(e: Entry) -> Any:
@@ -130,13 +133,28 @@ def _cached(i: int, j: int, convert: Any, dtype: Any = bool) -> Any:
     return read
 
 
-def _typed(e: Entry, v: Any) -> Any:
+def _row_reader(e: Entry) -> Any:
+    """(L, size) rows -> the entry's (L,) or (L, size_e) column, typed as :func:`_reader`
+    types one step (bool > 0.5, int truncated, codes as str of the width they need)."""
+    cols: Any = e.start if e.scalar else slice(e.start, e.start + e.size)
     if e.kind == "float":
-        return float(v) if np.ndim(v) == 0 else np.array(v, dtype=float)
+        return lambda rows: rows[:, cols]
     if e.kind == "bool":
-        return bool(v > 0.5) if np.ndim(v) == 0 else np.asarray(v) > 0.5
+        return lambda rows: rows[:, cols] > 0.5
     if e.kind == "int":
-        return int(v) if np.ndim(v) == 0 else np.asarray(v).astype(int)
-    table = np.array(("", *e.names), dtype=object)  # code -1 -> ""
-    idx = np.asarray(v).astype(int) + 1
-    return str(table[idx]) if np.ndim(v) == 0 else table[idx].astype(str)
+        return lambda rows: rows[:, cols].astype(int)
+    # codes: index into ("", *names) (code -1 -> ""); the str width is that of the
+    # longest name present, as a column of the same values written one by one would be
+    table = ("", *e.names)
+    lengths = np.array([max(1, len(n)) for n in table])
+    tables: dict[int, np.ndarray] = {}
+
+    def read(rows: np.ndarray) -> np.ndarray:
+        idx = rows[:, cols].astype(int) + 1
+        width = int(lengths.take(idx).max(initial=1))
+        hit = tables.get(width)
+        if hit is None:
+            hit = tables[width] = np.array(table, dtype=f"<U{width}")
+        return hit.take(idx)
+
+    return read

@@ -20,6 +20,8 @@ from hocbf.sim.info_table import InfoTable
 
 COMPILED_REASON = "compiled daqp (CasADi conic): point and KKT conditions verified"
 
+_FALLBACK = int(Verdict.FALLBACK)  # a plain int compares with arrays 4x faster
+
 # The text hocbf.qp.solve.verify writes for a certified-infeasible DAQP answer.
 _INFEASIBLE_PREFIX = f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; {CERTIFIED_PREFIX}"
 
@@ -47,40 +49,47 @@ def record_rows(
     """Write steps k .. k + L - 1 (out (L, size), kept steps only) into ``status`` (N,)
     and ``info``; returns how many of them are C fallbacks (certified infeasible)."""
     j = out.shape[0]
+    stop = k + j
     layout, step = compiled.layout, compiled.step
     if step is None:
-        status[k : k + j] = QPStatus.NOT_ACTIVE
+        status[k:stop] = QPStatus.NOT_ACTIVE
         return 0
     overlap = layout.take("flags", out)[:, 0] > 0.5
-    fallback = code == Verdict.FALLBACK
+    fallback = code == _FALLBACK
+    n_fallback = int(np.count_nonzero(fallback))
+    for key, values in step.diagnostics.decode_rows(layout.take("diag", out)).items():
+        info.put_rows(key, k, values)
+    for key, values in step.post_diagnostics.decode_rows(layout.take("post", out)).items():
+        info.put_rows(key, k, values)
+    if not n_fallback and use_qp.all():
+        # the usual chunk: every step a verified QP, one status and one reason for all
+        info.fill_rows("qp_status", k, stop, QPStatus.OPTIMAL)
+        if overlap.any():
+            status[k:stop] = np.where(overlap, QPStatus.OVERLAP, QPStatus.OPTIMAL)
+        else:
+            status[k:stop] = QPStatus.OPTIMAL
+        info.fill_rows("solver_reason", k, stop, COMPILED_REASON)
+        info.put_rows("residual", k, residual)
+        info.fill_rows("fallback", k, stop, False)
+        info.fill_rows("worst_violation", k, stop, 0.0)
+        return 0
     rows = np.where(use_qp, QPStatus.OPTIMAL, QPStatus.NOT_ACTIVE)
     rows[fallback] = QPStatus.INFEASIBLE
-    qp_status = rows.copy()
-    rows[overlap] = QPStatus.OVERLAP
-    status[k : k + j] = rows
-    columns = step.diagnostics.decode_rows(layout.take("diag", out))
-    columns.update(step.post_diagnostics.decode_rows(layout.take("post", out)))
-    columns["qp_status"] = qp_status
-    if use_qp.all():  # the usual chunk: one reason, broadcast (no array of strings)
-        columns["solver_reason"] = np.broadcast_to(np.array(COMPILED_REASON), (j,))
-    else:
-        columns["solver_reason"] = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
-    columns["residual"] = np.where(use_qp, residual, np.nan)
-    columns["fallback"] = np.zeros(j, dtype=bool)
-    columns["worst_violation"] = np.zeros(j)
-    n_fallback = int(fallback.sum())
+    info.put_rows("qp_status", k, rows)
+    status[k:stop] = np.where(overlap, QPStatus.OVERLAP, rows)
+    reasons = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
+    residual = np.where(use_qp, residual, np.nan)
+    worst = np.zeros(j)
     if n_fallback:  # what the Python path reports at these steps
-        s_lv, worst = layout.take("least_violation", out[fallback]).T
-        reasons = np.array(columns["solver_reason"])  # a copy (it may be broadcast)
-        reasons = reasons.astype(np.result_type(reasons, infeasible_reasons(s_lv[:1])))
-        reasons[fallback] = infeasible_reasons(s_lv)
-        columns["solver_reason"] = reasons
-        columns["residual"][fallback] = np.nan
-        columns["fallback"][fallback] = True
-        columns["worst_violation"][fallback] = worst
-    present = np.ones(j, dtype=bool)
-    for key, values in columns.items():
-        info.put_rows(key, k, values, present)
+        s_lv, worst[fallback] = layout.take("least_violation", out[fallback]).T
+        texts = infeasible_reasons(s_lv)
+        reasons = reasons.astype(np.result_type(reasons, texts))
+        reasons[fallback] = texts
+        residual[fallback] = np.nan
+    info.put_rows("solver_reason", k, reasons)
+    info.put_rows("residual", k, residual)
+    info.put_rows("fallback", k, fallback)
+    info.put_rows("worst_violation", k, worst)
     return n_fallback
 
 

@@ -4,8 +4,9 @@ A closed loop of N steps produces one info dict per step (``FilterResult.info``)
 as a list of dicts they cost about a kilobyte per step; :class:`InfoTable` writes each
 value straight into a column of N rows allocated when its key first appears, so the
 memory is that of the final arrays. ``simulate`` fills it step by step (``put``), the
-compiled rollout block by block from a chunk's outputs (``put_rows``) and step by step
-where it hands a step to Python.
+compiled rollout block by block from a chunk's outputs (``put_rows``, ``fill_rows``)
+and step by step where it hands a step to Python. A block that covers the whole run
+becomes its column (a clean compiled run: one copy, no filler).
 
 Column kinds, fixed by a key's first value (absent steps get the filler):
 
@@ -47,18 +48,18 @@ class InfoTable:
         col = self._cols.get(key)
         if col is not None:
             return col
+        kind = _kind_of(sample)
         shape = np.shape(sample)
-        array = isinstance(sample, np.ndarray)
-        if isinstance(sample, str) or (array and sample.dtype.kind in "UO"):
+        if kind is _STR:
             # a NumPy str column, widened when a longer value comes: a chunk's block is
             # then one copy, with no Python str per row
-            kind, col = _STR, np.full((self.n, *shape), "", dtype="<U1")
-        elif isinstance(sample, (bool, np.bool_)) or (array and sample.dtype == bool):
-            kind, col = _BOOL, np.zeros((self.n, *shape), dtype=bool)
-        elif isinstance(sample, enum.Enum):
-            kind, col = _ENUM, np.full(self.n, None, dtype=object)
+            col = np.full((self.n, *shape), "", dtype="<U1")
+        elif kind is _BOOL:
+            col = np.zeros((self.n, *shape), dtype=bool)
+        elif kind is _ENUM:
+            col = np.full(self.n, None, dtype=object)
         else:
-            kind, col = _FLOAT, np.full((self.n, *shape), np.nan)
+            col = np.full((self.n, *shape), np.nan)
         self._cols[key], self._kind[key] = col, kind
         return col
 
@@ -94,18 +95,41 @@ class InfoTable:
                     f"({kind}, row shape {col.shape[1:]}): got {value!r} ({err})"
                 ) from err
 
-    def put_rows(self, key: str, start: int, values: np.ndarray, present: np.ndarray) -> None:
-        """Rows start.. of ``key`` from a chunk (values (L, ...), present (L,) bool): only
-        rows where ``present`` are written."""
-        if not present.any():
+    def put_rows(self, key: str, start: int, values: np.ndarray) -> None:
+        """Rows start .. start + L - 1 of ``key`` from a chunk's block values (L, ...)."""
+        col = self._cols.get(key)
+        if col is None and start == 0 and len(values) == self.n:
+            # the whole run in one block (a clean compiled run): the column is its copy,
+            # typed as the column its first row would make and the block be written into
+            kind = _kind_of(values[0])
+            if kind is _STR:
+                values = np.asarray(values)
+                col = np.array(values if values.dtype.kind == "U" else values.astype(str))
+            else:
+                col = np.array(values, dtype=_DTYPES[kind])
+            self._cols[key], self._kind[key] = col, kind
             return
-        col = self._column(key, values[int(np.argmax(present))])
+        if col is None:
+            col = self._column(key, values[0])
         if self._kind[key] is _STR:
             col, values = self._fit(key, values)
-        if present.all():  # the usual case: a contiguous block, no index arrays
-            col[start : start + len(present)] = values
+        col[start : start + len(values)] = values
+
+    def fill_rows(self, key: str, start: int, stop: int, value: Any) -> None:
+        """Rows start .. stop - 1 of ``key`` set to one value (a chunk's common entry)."""
+        col = self._cols.get(key)
+        if col is None and start == 0 and stop == self.n and not isinstance(value, np.ndarray):
+            kind = _kind_of(value)  # the whole run (see put_rows)
+            # fill, not np.full: NumPy inspects an enum member slowly when it converts one
+            col = np.empty(self.n, dtype=np.asarray(value).dtype if kind is _STR else _DTYPES[kind])
+            col.fill(value)
+            self._cols[key], self._kind[key] = col, kind
             return
-        col[start + np.flatnonzero(present)] = values[present]
+        if col is None:
+            col = self._column(key, value)
+        if self._kind[key] is _STR:
+            col, value = self._fit(key, value)
+        col[start:stop] = value
 
     def _fit(self, key: str, values: Any) -> tuple[np.ndarray, np.ndarray]:
         """(the str column of ``key``, wide enough for ``values``; values as str array)."""
@@ -120,3 +144,18 @@ class InfoTable:
     def finish(self) -> dict[str, np.ndarray]:
         """key -> array of N rows (str columns as NumPy str arrays), in first-seen order."""
         return dict(self._cols)
+
+
+_DTYPES = {_BOOL: bool, _ENUM: object, _FLOAT: float}
+
+
+def _kind_of(sample: Any) -> str:
+    """The column kind a key's first value fixes (module docstring)."""
+    array = isinstance(sample, np.ndarray)
+    if isinstance(sample, str) or (array and sample.dtype.kind in "UO"):
+        return _STR
+    if isinstance(sample, (bool, np.bool_)) or (array and sample.dtype == bool):
+        return _BOOL
+    if isinstance(sample, enum.Enum):
+        return _ENUM
+    return _FLOAT

@@ -95,7 +95,6 @@ def rollout(
         SimulationError, InfeasibleQPError: as ``simulate``.
     """
     policy, n_steps, x = _checked_run(system, x0, dt, duration, on_infeasible)
-    _check_loop(system, controller, safety_filter, x)
     t_grid = np.arange(n_steps + 1) * dt
     compiled = _compiled(
         system, controller, safety_filter, dt, CompileMode.parse(compile), x, params
@@ -141,7 +140,6 @@ def rollout_batch(
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
     checked = [_checked_run(system, x0, dt, duration, on_infeasible) for x0 in x0s]
     policy, n_steps = checked[0][0], checked[0][1]
-    _check_loop(system, controller, safety_filter, checked[0][2])
     t_grid = np.arange(n_steps + 1) * dt
     mode = CompileMode.parse(compile)
     compiled = _compiled(system, controller, safety_filter, dt, mode, checked[0][2], params)
@@ -176,12 +174,8 @@ def rollout_batch(
     ]
 
 
-def _check_loop(
-    system: ControlAffineSystem, controller: Any, safety_filter: Any, x0: np.ndarray
-) -> None:
-    """simulate's checks: the filter's system, and the controller's output size at its
-    first call (t = 0, x0)."""
-    check_filter_system(system, safety_filter)
+def _check_controller(system: ControlAffineSystem, controller: Any, x0: np.ndarray) -> None:
+    """simulate's check of the controller's output size at its first call (t = 0, x0)."""
     initial = getattr(controller, "initial_state", None)
     output = getattr(controller, "output", None)
     if initial is not None and output is not None:
@@ -240,25 +234,24 @@ def _compiled(
 
     The key also holds the objects' plain attributes, so a filter whose k_F0 (or a PID
     whose gains) changed since the last call is compiled afresh. Compiled code is checked
-    against the VM at this run's first step (x0 and the inputs at t = 0).
+    against the VM at this run's first step (x0 and the inputs at t = 0). simulate's
+    checks come first: the filter's system, and the controller's output size at (0, x0),
+    which a cached loop skips only for the very controller it was built (and checked) for.
     """
-    # a filter enters the loop through its step alone (the box is a schedule input), so
-    # filters sharing one step (SafetyFilter.with_bounds) share the loop
-    part = safety_filter.step if isinstance(safety_filter, SafetyFilter) else safety_filter
-    objects = (system, controller, safety_filter)
-    key = (id(system), id(controller), id(part), *map(_fingerprint, objects), float(dt), mode)
-    cache_key = getattr(controller, "cache_key", None)
-    if callable(cache_key):  # identical controllers share a loop, whatever their id
-        key = (id(system), id(part), ("key", cache_key()), float(dt), mode)
+    check_filter_system(system, safety_filter)
+    key = _cache_key(system, controller, safety_filter, dt, mode)
     hit = _CACHE.get(key)
     if hit is not None:
         # the graph is shared; the schedule (reference, bounds) is this controller's and
         # the box this filter's
+        if hit[0][1] is not controller:  # the entry's own controller was checked at its build
+            _check_controller(system, controller, x0)
         compiled = hit[1]
         bounds = None if safety_filter is None else safety_filter.bounds
         if compiled.controller is not controller or compiled.bounds is not bounds:
             compiled = dataclasses.replace(compiled, controller=controller, bounds=bounds)
         return compiled
+    _check_controller(system, controller, x0)
     compiled = compile_step(system, controller, safety_filter, dt, CompileMode.VM)
     if mode is not CompileMode.VM:
         started = time.perf_counter()
@@ -268,8 +261,23 @@ def _compiled(
         compiled.compile_s += time.perf_counter() - started
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
+    part = safety_filter.step if isinstance(safety_filter, SafetyFilter) else safety_filter
     _CACHE[key] = ((system, controller, part), compiled)
     return compiled
+
+
+def _cache_key(
+    system: Any, controller: Any, safety_filter: Any, dt: float, mode: CompileMode
+) -> tuple:
+    """The key of the compiled loop of these objects (see :func:`_compiled`)."""
+    # a filter enters the loop through its step alone (the box is a schedule input), so
+    # filters sharing one step (SafetyFilter.with_bounds) share the loop
+    part = safety_filter.step if isinstance(safety_filter, SafetyFilter) else safety_filter
+    cache_key = getattr(controller, "cache_key", None)
+    if callable(cache_key):  # identical controllers share a loop, whatever their id
+        return (id(system), id(part), ("key", cache_key()), float(dt), mode)
+    objects = (system, controller, safety_filter)
+    return (id(system), id(controller), id(part), *map(_fingerprint, objects), float(dt), mode)
 
 
 def _fingerprint(obj: Any) -> tuple:

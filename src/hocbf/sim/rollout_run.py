@@ -10,6 +10,7 @@ compiled group in a worker thread.
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +43,8 @@ MAX_PYTHON_RUN = 64
 # called from several threads): a filter's numeric driver serves one caller at a time.
 _PYTHON_STEPS = threading.Lock()
 _CACHE_SIZE = 8
+# verdict codes as plain ints: comparing an array with an IntEnum member costs 4x more
+_TRUSTED, _FALLBACK = int(Verdict.TRUSTED), int(Verdict.FALLBACK)
 
 
 def finish_group(runs: list[Run]) -> None:
@@ -111,7 +114,6 @@ class Run:
         self.dt = float(t_grid[1])  # t_grid = arange(N + 1) * dt, so t_grid[1] is dt itself
         N, n, q = len(t_grid) - 1, system.n_states, system.n_controls
         self.N, self.q = N, q
-        self.loop = LoopStep(system, controller, safety_filter, policy)
         self.k = 0
         self.x = x0.copy()
         self.z = np.asarray(controller.initial_state(), dtype=float).reshape(-1).copy()
@@ -189,33 +191,34 @@ class Run:
         (batch threads) the untrusted step is left pending for :meth:`finish`.
         """
         L = X.shape[0]
-        out = OUT
-        code, use_qp, residual = verdicts(self.compiled, out)
-        trusted = code == Verdict.TRUSTED
+        code, use_qp, residual = verdicts(self.compiled, OUT)
+        untrusted = code != _TRUSTED
         if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
-            trusted |= code == Verdict.FALLBACK
-        bad = np.flatnonzero(~trusted)
-        j = int(bad[0]) if bad.size else L
+            untrusted &= code != _FALLBACK
+        # the C loop returns the rows up to its first untrusted step: only the last row
+        # can be one there, but a VM chunk has all of its rows
+        j = int(untrusted.argmax()) if untrusted.any() else L
         if j:
             k = self.k
             self.xs[k + 1 : k + 1 + j] = X[:j]
             layout = self.compiled.layout
-            self.us[k : k + j] = layout.take("u", out[:j])
-            self.u_noms[k : k + j] = layout.take("u_nom", out[:j])
+            self.us[k : k + j] = layout.take("u", OUT[:j])
+            self.u_noms[k : k + j] = layout.take("u_nom", OUT[:j])
             self.compiled_fallbacks += record_rows(
-                self.compiled, self.info, self.status, k, out[:j], use_qp[:j], residual[:j],
+                self.compiled, self.info, self.status, k, OUT[:j], use_qp[:j], residual[:j],
                 code[:j],
             )  # fmt: skip
-            self.solve_s[self.k : self.k + j] = seconds / L
+            self.solve_s[k : k + j] = seconds / L
             self.k += j
             self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
         if j == L:
             return True
+        reason = REASONS[Verdict(int(code[j]))]
         if python_now:
-            self.python_reasons[REASONS[Verdict(int(code[j]))]] += 1
+            self.python_reasons[reason] += 1
             self._python_step()
         else:
-            self.pending = REASONS[Verdict(int(code[j]))]
+            self.pending = reason
         return False
 
     def _params_mapping(self, t: float, x: np.ndarray) -> Any:
@@ -224,6 +227,11 @@ class Run:
         return {b.name: p[b.start : b.start + b.size] for b in self.filter.step.params}
 
     # -- one step exactly as simulate ----------------------------------------------------
+    @functools.cached_property
+    def loop(self) -> LoopStep:
+        """simulate's Python step, made at the first step handed to Python."""
+        return LoopStep(self.system, self.controller, self.filter, self.policy)
+
     def _python_step(self) -> None:
         with _PYTHON_STEPS:
             self._python_step_unlocked()

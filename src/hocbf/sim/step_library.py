@@ -205,20 +205,23 @@ class CompiledStep:
         p: the parameters, (n_p,) for every step or (N, n_p) one row per step; s: the
         live settings (n_s,), the same at every step."""
         N = len(t)
-        blocks = [np.asarray(self.controller.schedule(t), dtype=float).reshape(N, -1)]
-        if self.step is not None:
-            blocks.append(box_schedule(self.bounds, t))
-            blocks.append(np.asarray(t, dtype=float).reshape(-1, 1))
-            n_p = self.step.n_params
-            P = np.zeros((N, 0)) if p is None else np.asarray(p, dtype=float)
-            if P.ndim == 1:
-                P = np.broadcast_to(P, (N, P.size))
-            if P.shape != (N, n_p):
-                raise ValueError(f"params need shape ({n_p},) or ({N}, {n_p}), got {P.shape}")
-            blocks.append(P)
-            v = np.zeros(0) if s is None else np.asarray(s, dtype=float).reshape(-1)
-            blocks.append(np.broadcast_to(v, (N, v.size)))
-        return np.hstack(blocks)
+        ctrl = np.asarray(self.controller.schedule(t), dtype=float).reshape(N, -1)
+        if self.step is None:
+            return ctrl.copy()
+        n_p = self.step.n_params
+        P = np.zeros((N, 0)) if p is None else np.asarray(p, dtype=float)
+        if P.ndim == 1:
+            P = np.broadcast_to(P, (N, P.size))
+        if P.shape != (N, n_p):
+            raise ValueError(f"params need shape ({n_p},) or ({N}, {n_p}), got {P.shape}")
+        v = np.zeros(0) if s is None else np.asarray(s, dtype=float).reshape(-1)
+        box = box_schedule(self.bounds, t)
+        # one array written block by block (no stacked copies): [ctrl | box | t | p | s]
+        c, b = ctrl.shape[1], ctrl.shape[1] + box.shape[1]
+        W = np.empty((N, b + 1 + n_p + v.size))
+        W[:, :c], W[:, c:b], W[:, b] = ctrl, box, t
+        W[:, b + 1 : b + 1 + n_p], W[:, b + 1 + n_p :] = P, v
+        return W
 
 
 def box_schedule(bounds: InputBounds, t: np.ndarray) -> np.ndarray:
