@@ -26,46 +26,37 @@ _FALLBACK = int(Verdict.FALLBACK)  # a plain int compares with arrays 4x faster
 _INFEASIBLE_PREFIX = f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; {CERTIFIED_PREFIX}"
 
 
-def verdicts(compiled: CompiledStep, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(verdict code, use_qp, residual), each (L,), of a chunk's output rows out (L, size)."""
-    layout = compiled.layout
-    code = layout.take("verdict", out)[:, 0]
-    if compiled.step is None:
-        return code, np.zeros(len(code), dtype=bool), np.full(len(code), np.nan)
-    use_qp = layout.take("use_qp", out)[:, 0] > 0.5
-    return code, use_qp, layout.take("residual", out)[:, 0]
-
-
 def record_rows(
     compiled: CompiledStep,
     info: InfoTable,
     status: np.ndarray,
     k: int,
     out: np.ndarray,
-    use_qp: np.ndarray,
-    residual: np.ndarray,
     code: np.ndarray,
 ) -> int:
-    """Write steps k .. k + L - 1 (out (L, size), kept steps only) into ``status`` (N,)
-    and ``info``; returns how many of them are C fallbacks (certified infeasible)."""
+    """Write steps k .. k + L - 1 (out (L, size), kept steps only, their verdicts code
+    (L,)) into ``status`` (N,) and ``info``; returns how many of them are C fallbacks
+    (certified infeasible)."""
     j = out.shape[0]
     stop = k + j
     layout, step = compiled.layout, compiled.step
     if step is None:
         status[k:stop] = QPStatus.NOT_ACTIVE
         return 0
-    overlap = layout.take("flags", out)[:, 0] > 0.5
-    fallback = code == _FALLBACK
-    n_fallback = int(np.count_nonzero(fallback))
+    # decoded float entries are views of out, the others new arrays (the table's own)
     for key, values in step.diagnostics.decode_rows(layout.take("diag", out)).items():
-        info.put_rows(key, k, values)
+        info.put_rows(key, k, values, fresh=values.base is None)
     for key, values in step.post_diagnostics.decode_rows(layout.take("post", out)).items():
-        info.put_rows(key, k, values)
-    if not n_fallback and use_qp.all():
+        info.put_rows(key, k, values, fresh=values.base is None)
+    use_qp, residual = layout.take("use_qp", out)[:, 0], layout.take("residual", out)[:, 0]
+    overlap = layout.take("flags", out)[:, 0]
+    # the kept steps are trusted (code 0) or C fallbacks: any nonzero code is a fallback
+    if not code.any() and use_qp.min() > 0.5:
         # the usual chunk: every step a verified QP, one status and one reason for all
+        # (fmax ignores NaN: a NaN flag is no overlap, as > 0.5 says below)
         info.fill_rows("qp_status", k, stop, QPStatus.OPTIMAL)
-        if overlap.any():
-            status[k:stop] = np.where(overlap, QPStatus.OVERLAP, QPStatus.OPTIMAL)
+        if np.fmax.reduce(overlap) > 0.5:
+            status[k:stop] = np.where(overlap > 0.5, QPStatus.OVERLAP, QPStatus.OPTIMAL)
         else:
             status[k:stop] = QPStatus.OPTIMAL
         info.fill_rows("solver_reason", k, stop, COMPILED_REASON)
@@ -73,10 +64,13 @@ def record_rows(
         info.fill_rows("fallback", k, stop, False)
         info.fill_rows("worst_violation", k, stop, 0.0)
         return 0
+    use_qp = use_qp > 0.5
+    fallback = code == _FALLBACK
+    n_fallback = int(np.count_nonzero(fallback))
     rows = np.where(use_qp, QPStatus.OPTIMAL, QPStatus.NOT_ACTIVE)
     rows[fallback] = QPStatus.INFEASIBLE
     info.put_rows("qp_status", k, rows)
-    status[k:stop] = np.where(overlap, QPStatus.OVERLAP, rows)
+    status[k:stop] = np.where(overlap > 0.5, QPStatus.OVERLAP, rows)
     reasons = np.where(use_qp, COMPILED_REASON, NOT_ACTIVE_REASON)
     residual = np.where(use_qp, residual, np.nan)
     worst = np.zeros(j)
@@ -86,10 +80,10 @@ def record_rows(
         reasons = reasons.astype(np.result_type(reasons, texts))
         reasons[fallback] = texts
         residual[fallback] = np.nan
-    info.put_rows("solver_reason", k, reasons)
-    info.put_rows("residual", k, residual)
-    info.put_rows("fallback", k, fallback)
-    info.put_rows("worst_violation", k, worst)
+    info.put_rows("solver_reason", k, reasons, fresh=True)
+    info.put_rows("residual", k, residual, fresh=True)
+    info.put_rows("fallback", k, fallback, fresh=True)
+    info.put_rows("worst_violation", k, worst, fresh=True)
     return n_fallback
 
 

@@ -95,18 +95,20 @@ class InfoTable:
                     f"({kind}, row shape {col.shape[1:]}): got {value!r} ({err})"
                 ) from err
 
-    def put_rows(self, key: str, start: int, values: np.ndarray) -> None:
-        """Rows start .. start + L - 1 of ``key`` from a chunk's block values (L, ...)."""
+    def put_rows(self, key: str, start: int, values: np.ndarray, fresh: bool = False) -> None:
+        """Rows start .. start + L - 1 of ``key`` from a chunk's block values (L, ...).
+
+        ``fresh``: values is a new array no one else holds, which may become the column.
+        """
         col = self._cols.get(key)
         if col is None and start == 0 and len(values) == self.n:
-            # the whole run in one block (a clean compiled run): the column is its copy,
+            # the whole run in one block (a clean compiled run): the column is the block,
             # typed as the column its first row would make and the block be written into
-            kind = _kind_of(values[0])
-            if kind is _STR:
-                values = np.asarray(values)
-                col = np.array(values if values.dtype.kind == "U" else values.astype(str))
-            else:
-                col = np.array(values, dtype=_DTYPES[kind])
+            kind = _BY_DTYPE.get(values.dtype.kind) or _kind_of(values[0])
+            if kind is _STR and values.dtype.kind != "U":
+                values, fresh = values.astype(str), True
+            dtype = values.dtype if kind is _STR else _DTYPES[kind]
+            col = values if fresh and values.dtype == dtype else np.array(values, dtype=dtype)
             self._cols[key], self._kind[key] = col, kind
             return
         if col is None:
@@ -147,6 +149,8 @@ class InfoTable:
 
 
 _DTYPES = {_BOOL: bool, _ENUM: object, _FLOAT: float}
+# the kind the first row of a block of these dtypes fixes (object blocks: see the row)
+_BY_DTYPE = {"f": _FLOAT, "i": _FLOAT, "b": _BOOL, "U": _STR}
 
 
 def _kind_of(sample: Any) -> str:

@@ -21,7 +21,7 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction
 from hocbf.core.system import ControlAffineSystem
 from hocbf.filters.result import OnInfeasible
-from hocbf.sim.chunk_record import record_rows, verdicts
+from hocbf.sim.chunk_record import record_rows
 from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict
 from hocbf.sim.info_table import InfoTable
 from hocbf.sim.loop_step import LoopStep
@@ -191,23 +191,23 @@ class Run:
         (batch threads) the untrusted step is left pending for :meth:`finish`.
         """
         L = X.shape[0]
-        code, use_qp, residual = verdicts(self.compiled, OUT)
-        untrusted = code != _TRUSTED
-        if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
-            untrusted &= code != _FALLBACK
-        # the C loop returns the rows up to its first untrusted step: only the last row
-        # can be one there, but a VM chunk has all of its rows
-        j = int(untrusted.argmax()) if untrusted.any() else L
+        layout = self.compiled.layout
+        code = layout.take("verdict", OUT)[:, 0]
+        j = L
+        if code.any():  # not every step plainly trusted (code 0): find the first to redo
+            untrusted = code != _TRUSTED
+            if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
+                untrusted &= code != _FALLBACK
+            if untrusted.any():
+                j = int(untrusted.argmax())
         if j:
             k = self.k
             self.xs[k + 1 : k + 1 + j] = X[:j]
-            layout = self.compiled.layout
             self.us[k : k + j] = layout.take("u", OUT[:j])
             self.u_noms[k : k + j] = layout.take("u_nom", OUT[:j])
             self.compiled_fallbacks += record_rows(
-                self.compiled, self.info, self.status, k, OUT[:j], use_qp[:j], residual[:j],
-                code[:j],
-            )  # fmt: skip
+                self.compiled, self.info, self.status, k, OUT[:j], code[:j]
+            )
             self.solve_s[k : k + j] = seconds / L
             self.k += j
             self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
