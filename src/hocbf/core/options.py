@@ -15,6 +15,10 @@ def parse_option(cls: type[E], value: E | str, name: str) -> E:
     (a ValueError) naming ``name`` and the valid values otherwise."""
     if isinstance(value, cls):
         return value
+    if isinstance(value, str):  # a str equals exactly the str values it hashes with
+        member = cls._value2member_map_.get(value)
+        if member is not None:
+            return member
     for member in cls:
         if value == member.value:
             return member

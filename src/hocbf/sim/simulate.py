@@ -335,8 +335,12 @@ def _package_versions() -> dict[str, str]:
 
 
 def run_metadata(system: Any, safety_filter: Any, controller: Any, **params: Any) -> dict:
+    try:
+        name = system.name
+    except AttributeError:  # (getattr with repr(system) as default would always build it)
+        name = repr(system)
     return {
-        "system": getattr(system, "name", repr(system)),
+        "system": name,
         "filter": repr(safety_filter),
         "controller": repr(controller),
         **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in params.items()},

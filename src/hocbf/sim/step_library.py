@@ -215,9 +215,9 @@ class CompiledStep:
         if P.shape != (N, n_p):
             raise ValueError(f"params need shape ({n_p},) or ({N}, {n_p}), got {P.shape}")
         v = np.zeros(0) if s is None else np.asarray(s, dtype=float).reshape(-1)
-        box = box_schedule(self.bounds, t)
+        box = _box_rows(self.bounds, t)
         # one array written block by block (no stacked copies): [ctrl | box | t | p | s]
-        c, b = ctrl.shape[1], ctrl.shape[1] + box.shape[1]
+        c, b = ctrl.shape[1], ctrl.shape[1] + box.shape[-1]
         W = np.empty((N, b + 1 + n_p + v.size))
         W[:, :c], W[:, c:b], W[:, b] = ctrl, box, t
         W[:, b + 1 : b + 1 + n_p], W[:, b + 1 + n_p :] = P, v
@@ -226,7 +226,12 @@ class CompiledStep:
 
 def box_schedule(bounds: InputBounds, t: np.ndarray) -> np.ndarray:
     """(N, 4 q) of [lower, upper, lower rate, upper rate] at each t, as ``bounds`` gives them."""
+    rows = _box_rows(bounds, t)
+    return np.broadcast_to(rows, (len(t), rows.size)) if rows.ndim == 1 else rows
+
+
+def _box_rows(bounds: InputBounds, t: np.ndarray) -> np.ndarray:
+    """box_schedule's rows, or its one row (4 q,) when the bounds are constant."""
     if not bounds.is_time_varying:
-        row = np.concatenate([*bounds.at(0.0), *bounds.rate(0.0)])
-        return np.broadcast_to(row, (len(t), row.size))
+        return np.concatenate([*bounds.at(0.0), *bounds.rate(0.0)])
     return np.array([np.concatenate([*bounds.at(ti), *bounds.rate(ti)]) for ti in t])
