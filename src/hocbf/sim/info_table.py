@@ -122,9 +122,13 @@ class InfoTable:
         col = self._cols.get(key)
         if col is None and start == 0 and stop == self.n and not isinstance(value, np.ndarray):
             kind = _kind_of(value)  # the whole run (see put_rows)
-            # fill, not np.full: NumPy inspects an enum member slowly when it converts one
-            col = np.empty(self.n, dtype=np.asarray(value).dtype if kind is _STR else _DTYPES[kind])
-            col.fill(value)
+            if kind is _BOOL and value is False:
+                col = np.zeros(self.n, dtype=bool)
+            else:
+                # fill, not np.full: NumPy inspects an enum member slowly when it converts one
+                dtype = np.asarray(value).dtype if kind is _STR else _DTYPES[kind]
+                col = np.empty(self.n, dtype=dtype)
+                col.fill(value)
             self._cols[key], self._kind[key] = col, kind
             return
         if col is None:

@@ -210,7 +210,8 @@ class Run:
             )
             self.solve_s[k : k + j] = seconds / L
             self.k += j
-            self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
+            if self.k < self.N:  # the run goes on from there (at the end, xs[N] holds it)
+                self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
         if j == L:
             return True
         reason = REASONS[Verdict(int(code[j]))]

@@ -220,7 +220,10 @@ class CompiledStep:
         c, b = ctrl.shape[1], ctrl.shape[1] + box.shape[-1]
         W = np.empty((N, b + 1 + n_p + v.size))
         W[:, :c], W[:, c:b], W[:, b] = ctrl, box, t
-        W[:, b + 1 : b + 1 + n_p], W[:, b + 1 + n_p :] = P, v
+        if n_p:
+            W[:, b + 1 : b + 1 + n_p] = P
+        if v.size:
+            W[:, b + 1 + n_p :] = v
         return W
 
 
