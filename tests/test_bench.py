@@ -19,6 +19,7 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
         "skipped",
         "targets",
         "rollout",
+        "rollout_cost",
         "reproduce",
         "memory",
         "scaling",
@@ -38,7 +39,13 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     for row in result["cases"]:
         if "max_abs_du" in row and row["max_abs_du"] == row["max_abs_du"]:
             assert row["max_abs_du"] < 1e-4, row
-    assert {t["statistic"] for t in result["targets"]} == {"median_us", "p99_us", "per_step_us"}
+    assert {t["statistic"] for t in result["targets"]} == {
+        "median_us", "p99_us", "per_step_us", "fixed_us", "cpu_fixed_us"
+    }  # fmt: skip
+    lines = result["rollout_cost"]["lines"]
+    assert [r["steps"] for r in lines] == [[10, 50, 100]] * 2
+    assert all(r["jit"] and r["python_steps"] == 0 and r["per_step_us"] > 0 for r in lines)
+    assert result["rollout_cost"]["case1"]["outside_loop_us"] > 0
     assert "skipped" in result["reproduce"]
     assert result["memory"]["steps"] == 1000 and result["memory"]["peak_rss_mb"] > 0
     assert [r["rows"] for r in result["scaling"]["rows"]] == [1, 3]
@@ -50,4 +57,4 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     simulated = [r for r in result["scaling"]["horizon"] if r["loop"] == "hocbf.simulate"]
     assert [r["steps"] for r in simulated] == [200, 500]
     out = capsys.readouterr().out
-    assert "targets:" in out and "x hocbf" in out
+    assert "targets:" in out and "x hocbf" in out and "rollout fixed cost per call" in out

@@ -4,7 +4,8 @@
 
 Rows are the cases of :data:`hocbf.bench.cases.CASES` (median and p99 per step over the
 same seeded states for every implementation; ratio = median / the hocbf row of the same
-problem and filter), then the closed-loop cost per step, ``hocbf reproduce``'s wall time,
+problem and filter), then the closed-loop cost per step and the fixed cost of one
+``hocbf.rollout`` call (:mod:`hocbf.bench.rollout_cost`), ``hocbf reproduce``'s wall time,
 the peak memory of a 10-minute rollout and how the cost grows with the number of HOCBF
 rows and the horizon. ``--quick`` shrinks every sample (for tests; not for numbers).
 The 10-minute rollout runs in a child process alongside ``hocbf reproduce`` (two cores).
@@ -21,7 +22,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hocbf.bench import robots, scale, studies
+from hocbf.bench import robots, rollout_cost, scale, studies
 from hocbf.bench.cases import CASES, HOCBF_IMPL, PROBLEMS, Case
 from hocbf.bench.problems import Problem
 from hocbf.bench.report import print_report
@@ -74,6 +75,8 @@ def run_bench(
     result["targets"] += _overlap_targets(result["type2_overlap"])
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
+    result["rollout_cost"] = rollout_cost.rows(quick)  # issue 22: fixed cost per call
+    result["targets"] += rollout_cost.targets(result["rollout_cost"])
     result["scaling"] = {
         "rows": studies.scaling_rows(
             (1, 3) if quick else (1, 2, 5, 10, 20, 50), 30 if quick else 1000
