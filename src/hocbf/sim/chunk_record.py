@@ -15,12 +15,11 @@ from hocbf.filters.driver import NOT_ACTIVE_REASON
 from hocbf.qp import QPStatus
 from hocbf.qp.backends import DAQP_INFEASIBLE, daqp_result
 from hocbf.qp.solve import CERTIFIED_PREFIX, CERTIFIED_SUFFIX
-from hocbf.sim.compiled_step import CompiledStep, Verdict
+from hocbf.sim.compiled_step import CompiledStep
 from hocbf.sim.info_table import InfoTable
+from hocbf.sim.step_graph import FALLBACK_CODE
 
 COMPILED_REASON = "compiled daqp (CasADi conic): point and KKT conditions verified"
-
-_FALLBACK = int(Verdict.FALLBACK)  # a plain int compares with arrays 4x faster
 
 # The text hocbf.qp.solve.verify writes for a certified-infeasible DAQP answer.
 _INFEASIBLE_PREFIX = f"{daqp_result(None, DAQP_INFEASIBLE, None).message}; {CERTIFIED_PREFIX}"
@@ -65,7 +64,7 @@ def record_rows(
         info.fill_rows("worst_violation", k, stop, 0.0)
         return 0
     use_qp = use_qp > 0.5
-    fallback = code == _FALLBACK
+    fallback = code == FALLBACK_CODE
     n_fallback = int(np.count_nonzero(fallback))
     rows = np.where(use_qp, QPStatus.OPTIMAL, QPStatus.NOT_ACTIVE)
     rows[fallback] = QPStatus.INFEASIBLE

@@ -27,6 +27,7 @@ from hocbf.sim.info_table import InfoTable
 from hocbf.sim.loop_step import LoopStep
 from hocbf.sim.plant import rk4_step_function
 from hocbf.sim.simulate import run_metadata
+from hocbf.sim.step_graph import FALLBACK_CODE, TRUSTED_CODE
 from hocbf.sim.trajectory import Trajectory
 
 # Chunk lengths: after a step done in Python the next chunk is short (the next step is
@@ -43,8 +44,6 @@ MAX_PYTHON_RUN = 64
 # called from several threads): a filter's numeric driver serves one caller at a time.
 _PYTHON_STEPS = threading.Lock()
 _CACHE_SIZE = 8
-# verdict codes as plain ints: comparing an array with an IntEnum member costs 4x more
-_TRUSTED, _FALLBACK = int(Verdict.TRUSTED), int(Verdict.FALLBACK)
 
 
 def finish_group(runs: list[Run]) -> None:
@@ -195,9 +194,9 @@ class Run:
         code = layout.take("verdict", OUT)[:, 0]
         j = L
         if code.any():  # not every step plainly trusted (code 0): find the first to redo
-            untrusted = code != _TRUSTED
+            untrusted = code != TRUSTED_CODE
             if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
-                untrusted &= code != _FALLBACK
+                untrusted &= code != FALLBACK_CODE
             if untrusted.any():
                 j = int(untrusted.argmax())
         if j:

@@ -57,6 +57,9 @@ class Verdict(enum.IntEnum):
     FALLBACK = 4
 
 
+# the codes as plain ints, for comparing whole arrays of them (4x faster than a member)
+TRUSTED_CODE, FALLBACK_CODE = int(Verdict.TRUSTED), int(Verdict.FALLBACK)
+
 REASONS = {
     Verdict.FALLBACK: "unverified_qp",  # a fallback step handed to Python (raise policy)
     Verdict.NON_FINITE: "non_finite",
