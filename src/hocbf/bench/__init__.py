@@ -22,7 +22,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hocbf.bench import robots, rollout_cost, scale, studies
+from hocbf.bench import robots, scale, studies
 from hocbf.bench.cases import CASES, HOCBF_IMPL, PROBLEMS, Case
 from hocbf.bench.problems import Problem
 from hocbf.bench.report import print_report
@@ -75,6 +75,9 @@ def run_bench(
     result["targets"] += _overlap_targets(result["type2_overlap"])
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
+    # imported here: ``python -m hocbf.bench.rollout_cost`` runs it as a script
+    from hocbf.bench import rollout_cost
+
     result["rollout_cost"] = rollout_cost.rows(quick)  # issue 22: fixed cost per call
     result["targets"] += rollout_cost.targets(result["rollout_cost"])
     result["scaling"] = {

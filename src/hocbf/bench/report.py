@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import Any, TextIO
 
-from hocbf.bench.rollout_cost import report as rollout_cost_report
-
 
 def _num(value: Any, fmt: str = "{:.1f}") -> str:
     return "-" if value is None else fmt.format(value)
@@ -82,7 +80,9 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             extra += f" (loop reused; the first call, which builds it, took {first:.2f} s)"
         w(f"  {r['rollout']} {r['method']}: {r['per_step_us']:.1f} us per step{extra}\n")
     if "rollout_cost" in result:
-        w(rollout_cost_report(result["rollout_cost"]))
+        from hocbf.bench.rollout_cost import report  # (see run_bench)
+
+        w(report(result["rollout_cost"]))
     rep = result["reproduce"]
     if "total_s" in rep:
         status = "ok" if rep["returncode"] == 0 else f"FAILED: {rep.get('error')}"
