@@ -4,7 +4,8 @@
 
 Rows are the cases of :data:`hocbf.bench.cases.CASES` (median and p99 per step over the
 same seeded states for every implementation; ratio = median / the hocbf row of the same
-problem and filter), then the closed-loop cost per step, ``hocbf reproduce``'s wall time,
+problem and filter), then the closed-loop cost per step and the fixed cost of one
+``hocbf.rollout`` call (:mod:`hocbf.bench.rollout_cost`), ``hocbf reproduce``'s wall time,
 the peak memory of a 10-minute rollout and how the cost grows with the number of HOCBF
 rows and the horizon. ``--quick`` shrinks every sample (for tests; not for numbers).
 The 10-minute rollout runs in a child process alongside ``hocbf reproduce`` (two cores).
@@ -74,6 +75,11 @@ def run_bench(
     result["targets"] += _overlap_targets(result["type2_overlap"])
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
     result["targets"] += _rollout_targets(result["rollout"])
+    # imported here: ``python -m hocbf.bench.rollout_cost`` runs it as a script
+    from hocbf.bench import rollout_cost
+
+    result["rollout_cost"] = rollout_cost.rows(quick)  # issue 22: fixed cost per call
+    result["targets"] += rollout_cost.targets(result["rollout_cost"])
     result["scaling"] = {
         "rows": studies.scaling_rows(
             (1, 3) if quick else (1, 2, 5, 10, 20, 50), 30 if quick else 1000

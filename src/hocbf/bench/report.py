@@ -79,6 +79,10 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             first = r["first_call_s"]
             extra += f" (loop reused; the first call, which builds it, took {first:.2f} s)"
         w(f"  {r['rollout']} {r['method']}: {r['per_step_us']:.1f} us per step{extra}\n")
+    if "rollout_cost" in result:
+        from hocbf.bench.rollout_cost import report  # (see run_bench)
+
+        w(report(result["rollout_cost"]))
     rep = result["reproduce"]
     if "total_s" in rep:
         status = "ok" if rep["returncode"] == 0 else f"FAILED: {rep.get('error')}"

@@ -10,6 +10,7 @@ compiled group in a worker thread.
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from collections.abc import Callable
@@ -20,12 +21,13 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction
 from hocbf.core.system import ControlAffineSystem
 from hocbf.filters.result import OnInfeasible
-from hocbf.sim.chunk_record import record_rows, verdicts
+from hocbf.sim.chunk_record import record_rows
 from hocbf.sim.compiled_step import REASONS, CompiledStep, Verdict
 from hocbf.sim.info_table import InfoTable
 from hocbf.sim.loop_step import LoopStep
 from hocbf.sim.plant import rk4_step_function
 from hocbf.sim.simulate import run_metadata
+from hocbf.sim.step_graph import FALLBACK_CODE, TRUSTED_CODE
 from hocbf.sim.trajectory import Trajectory
 
 # Chunk lengths: after a step done in Python the next chunk is short (the next step is
@@ -111,7 +113,6 @@ class Run:
         self.dt = float(t_grid[1])  # t_grid = arange(N + 1) * dt, so t_grid[1] is dt itself
         N, n, q = len(t_grid) - 1, system.n_states, system.n_controls
         self.N, self.q = N, q
-        self.loop = LoopStep(system, controller, safety_filter, policy)
         self.k = 0
         self.x = x0.copy()
         self.z = np.asarray(controller.initial_state(), dtype=float).reshape(-1).copy()
@@ -189,33 +190,35 @@ class Run:
         (batch threads) the untrusted step is left pending for :meth:`finish`.
         """
         L = X.shape[0]
-        out = OUT
-        code, use_qp, residual = verdicts(self.compiled, out)
-        trusted = code == Verdict.TRUSTED
-        if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
-            trusted |= code == Verdict.FALLBACK
-        bad = np.flatnonzero(~trusted)
-        j = int(bad[0]) if bad.size else L
+        layout = self.compiled.layout
+        code = layout.take("verdict", OUT)[:, 0]
+        j = L
+        if code.any():  # not every step plainly trusted (code 0): find the first to redo
+            untrusted = code != TRUSTED_CODE
+            if self.keep_fallback:  # the C loop's certified-infeasible fallback, as Python's
+                untrusted &= code != FALLBACK_CODE
+            if untrusted.any():
+                j = int(untrusted.argmax())
         if j:
             k = self.k
             self.xs[k + 1 : k + 1 + j] = X[:j]
-            layout = self.compiled.layout
-            self.us[k : k + j] = layout.take("u", out[:j])
-            self.u_noms[k : k + j] = layout.take("u_nom", out[:j])
+            self.us[k : k + j] = layout.take("u", OUT[:j])
+            self.u_noms[k : k + j] = layout.take("u_nom", OUT[:j])
             self.compiled_fallbacks += record_rows(
-                self.compiled, self.info, self.status, k, out[:j], use_qp[:j], residual[:j],
-                code[:j],
-            )  # fmt: skip
-            self.solve_s[self.k : self.k + j] = seconds / L
+                self.compiled, self.info, self.status, k, OUT[:j], code[:j]
+            )
+            self.solve_s[k : k + j] = seconds / L
             self.k += j
-            self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
+            if self.k < self.N:  # the run goes on from there (at the end, xs[N] holds it)
+                self.x, self.z = X[j - 1].copy(), Z[j - 1].copy()
         if j == L:
             return True
+        reason = REASONS[Verdict(int(code[j]))]
         if python_now:
-            self.python_reasons[REASONS[Verdict(int(code[j]))]] += 1
+            self.python_reasons[reason] += 1
             self._python_step()
         else:
-            self.pending = REASONS[Verdict(int(code[j]))]
+            self.pending = reason
         return False
 
     def _params_mapping(self, t: float, x: np.ndarray) -> Any:
@@ -224,6 +227,11 @@ class Run:
         return {b.name: p[b.start : b.start + b.size] for b in self.filter.step.params}
 
     # -- one step exactly as simulate ----------------------------------------------------
+    @functools.cached_property
+    def loop(self) -> LoopStep:
+        """simulate's Python step, made at the first step handed to Python."""
+        return LoopStep(self.system, self.controller, self.filter, self.policy)
+
     def _python_step(self) -> None:
         with _PYTHON_STEPS:
             self._python_step_unlocked()
