@@ -1,6 +1,7 @@
 """`hocbf bench --quick` runs end to end and writes the documented JSON (speeds unchecked)."""
 
 import json
+import math
 
 from hocbf.bench.cases import CASES
 from hocbf.cli import main
@@ -44,7 +45,9 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     }  # fmt: skip
     lines = result["rollout_cost"]["lines"]
     assert [r["steps"] for r in lines] == [[10, 50, 100]] * 2
-    assert all(r["jit"] and r["python_steps"] == 0 and r["per_step_us"] > 0 for r in lines)
+    # a line fitted through three noisy timings: its slope is reported, not judged here
+    for r in lines:
+        assert r["jit"] and r["python_steps"] == 0 and math.isfinite(r["per_step_us"])
     assert result["rollout_cost"]["case1"]["outside_loop_us"] > 0
     assert "skipped" in result["reproduce"]
     assert result["memory"]["steps"] == 1000 and result["memory"]["peak_rss_mb"] > 0
