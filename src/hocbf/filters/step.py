@@ -22,7 +22,7 @@ from hocbf.core.system import function_name
 from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
 from hocbf.filters.outline import call_parts
-from hocbf.qp.problem import ROW_NORM_FLOOR
+from hocbf.qp.measure import row_scale
 
 STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
 STEP_OUTPUTS = ("H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "diag")
@@ -126,17 +126,16 @@ class _Row:
 
 
 def _unit_row(row: _Row, q: int, nw: int) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """(a (1, q + nw), c, finite checks) of ``row`` at unit inf-norm (qp.verify's scale):
+    """(a (1, q + nw), c, finite checks) of ``row`` divided by its scale (qp.verify's):
     the measure of violation is unchanged, and every driver hands DAQP well-scaled rows."""
     a_full = ca.horzcat(row.a, ca.SX.zeros(1, nw))
     for j, coef in row.w.items():
         a_full[0, q + j] = coef
     # one flag per row (1: every entry finite): the step's flag is the min over rows
     ok = ca.mmin(ca.vertcat(ca.vec(ca.fabs(a_full) < ca.inf), ca.fabs(row.c) < ca.inf))
-    # a zero row (norm below the floor) stays as it is: every reader divides it by the
-    # floor once, and dividing here too made a = 0, c = 1.4e-3 a right-hand side of 1.4e21
-    norm = ca.mmax(ca.fabs(a_full))
-    scale = ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
+    # the one row scale (a zero row keeps its units): idempotent, so a reader that divides
+    # the written row by its scale again reads it unchanged
+    scale = row_scale(a_full)
     return a_full / scale, row.c / scale, ok
 
 

@@ -288,16 +288,20 @@ def solve_quadprog(qp: QP) -> RawResult:
     Guarded so that it always returns: :func:`quadprog_precondition` must pass (else
     an ERROR result naming the reason), the objective is divided by max |H| and the rows
     by their scales, and zero rows are not passed (``0 >= c_i`` is decided here: with
-    ``c_i > 0`` the claim is INFEASIBLE, which :func:`hocbf.qp.solve_qp` certifies).
+    ``c_i > PRIMAL_TOL`` the claim is INFEASIBLE, which :func:`hocbf.qp.solve_qp` certifies).
     """
     quadprog = load_backend("quadprog")
     reason = quadprog_precondition(qp)
     if reason is not None:
         return RawResult(None, RawFlag.ERROR, None, f"quadprog not called: {reason}")
+    from hocbf.qp.verify import PRIMAL_TOL  # verify imports this module
+
     H, q, A, c = _quadprog_scaled(qp)
     zero = np.abs(qp.A).max(axis=1) < ROW_NORM_FLOOR if qp.k else np.zeros(0, dtype=bool)
-    if np.any(c[zero] > 0):
-        return RawResult(None, RawFlag.INFEASIBLE, None, "quadprog: a zero row needs 0 >= c > 0")
+    # a zero row keeps its units (scale 1): it holds within the tolerance or nowhere
+    if np.any(c[zero] > PRIMAL_TOL):
+        return RawResult(None, RawFlag.INFEASIBLE, None,
+                         "quadprog: a zero row needs 0 >= c > PRIMAL_TOL")  # fmt: skip
     A, c = A[~zero], c[~zero]
     eye = np.eye(qp.n)
     # An input with lower == upper is one equality (quadprog's first meq columns): as two

@@ -17,8 +17,7 @@ from both sides, each side checked in the QP's own data and scale:
 The weights come from the dual of the least-violation LP, solved with HiGHS twice: with
 the rows at unit inf-norm, and with the columns equilibrated as well (another scale, in
 which an entry HiGHS dropped in the first is of order one). Rows that are exactly zero
-are constants (violation ``c_i / ROW_NORM_FLOOR``) and never reach HiGHS, whose
-right-hand sides beyond 1e20 would read as infinite.
+are constants (violation ``c_i``: their scale is 1) and never reach HiGHS.
 
 Round-off rule (the one promise that is not exact): a column's combined coefficient
 ``(y'A~)_j`` counts as zero when it is within ``GAMMA * sum_i y_i |A~_ij|`` of zero, the
@@ -34,7 +33,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from hocbf.qp.problem import QP, ROW_NORM_FLOOR, row_scales
+from hocbf.qp.problem import QP, row_scales
 
 EPS = float(np.finfo(float).eps)
 # Tolerances handed to HiGHS, well below PRIMAL_TOL so the certificate decides it.
@@ -217,6 +216,3 @@ def closed_form_margin(A: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: n
     spread = np.maximum(np.abs(np.where(np.isfinite(lower), lower, 0.0)),
                         np.abs(np.where(np.isfinite(upper), upper, 0.0)))  # fmt: skip
     return gamma(k + n) * (float(y @ np.abs(c)) + float((y @ np.abs(A)) @ spread))
-
-
-ZERO_ROW = ROW_NORM_FLOOR  # re-exported for the symbolic form (hocbf.qp.measure)

@@ -56,14 +56,15 @@ class _Result(ctypes.Structure):
 
 
 class DirectDaqp:
-    """``daqp_quadprog`` bound to fixed arrays: call it, read ``exitflag`` and ``x``.
+    """``daqp_quadprog`` bound to fixed arrays: call it, read ``exitflag``, ``x`` and ``lam``.
 
     Args (all kept alive here; write them in place, never rebind):
         H (n, n), f (n,), A (k, n) C-contiguous; bupper, blower (n + k,); sense (n + k,)
-        intc; x (n,) receives the point.
+        intc; x (n,) receives the point; lam (n + k,) the multipliers (box first; None:
+        an array of its own).
     """
 
-    def __init__(self, lib: ctypes.CDLL, H, f, A, bupper, blower, sense, x) -> None:
+    def __init__(self, lib: ctypes.CDLL, H, f, A, bupper, blower, sense, x, lam=None) -> None:
         n, k = A.shape[1], A.shape[0]
         self._arrays = (H, f, A, bupper, blower, sense, x)
         sizes = (n * n, n, n * k, n + k, n + k, n + k, n)
@@ -75,7 +76,11 @@ class DirectDaqp:
                     f"DAQP arrays must be C-contiguous {np.dtype(dtype)} of sizes {sizes}, got "
                     f"{arr.dtype} of size {arr.size}"
                 )
-        self._lam = np.zeros(n + k)
+        if lam is None:
+            lam = np.zeros(n + k)
+        elif lam.dtype != np.float64 or lam.size != n + k or not lam.flags.c_contiguous:
+            raise ValueError(f"lam must be C-contiguous float64 of size {n + k}")
+        self.lam = self._lam = lam
         self._settings = (ctypes.c_char * 1024)()
         lib.daqp_default_settings(self._settings)
         problem = _Problem(n=n, m=n + k, ms=n, nh=0, problem_type=0)
@@ -121,7 +126,7 @@ def direct_library() -> ctypes.CDLL | None:
 
 
 def _probe(lib: ctypes.CDLL, daqp) -> bool:
-    """One feasible and one infeasible QP give daqp.solve's point and flags."""
+    """One feasible and one infeasible QP give daqp.solve's flags, point and multipliers."""
     H = np.array([[2.0, 0.5], [0.5, 1.0]])
     f = np.array([0.3, -0.2])
     A = np.array([[1.0, 2.0]])
@@ -131,8 +136,11 @@ def _probe(lib: ctypes.CDLL, daqp) -> bool:
         blower = np.array([-1.0, -1.0, c])
         solver = DirectDaqp(lib, H, f, A, bupper, blower, sense, np.zeros(2))
         solver.solve()
-        x, _, flag, _ = daqp.solve(H, f, A, bupper, blower, sense)
-        if solver.exitflag != flag or (flag > 0 and not np.allclose(solver.x, x, atol=1e-12)):
+        x, _, flag, info = daqp.solve(H, f, A, bupper, blower, sense)
+        if solver.exitflag != flag:
+            return False
+        if flag > 0 and not (np.allclose(solver.x, x, atol=1e-12)
+                             and np.allclose(solver.lam, info["lam"], atol=1e-12)):  # fmt: skip
             return False
     return True
 
@@ -164,7 +172,7 @@ def relaxed_solver() -> tuple[int, ctypes.Array] | None:
     return ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value, settings
 
 
-def direct_solver(H, f, A, bupper, blower, sense, x) -> DirectDaqp | None:
+def direct_solver(H, f, A, bupper, blower, sense, x, lam=None) -> DirectDaqp | None:
     """A :class:`DirectDaqp` on these arrays, or None when the direct call is not safe."""
     lib = direct_library()
-    return None if lib is None else DirectDaqp(lib, H, f, A, bupper, blower, sense, x)
+    return None if lib is None else DirectDaqp(lib, H, f, A, bupper, blower, sense, x, lam)

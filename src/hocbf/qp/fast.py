@@ -2,18 +2,19 @@
 
 The per-step path of the safety filters: the filter's compiled terms write H, q, A, the
 box and the rows straight into these arrays, one DAQP call solves (through ctypes where
-:mod:`hocbf.qp.daqp_direct` allows it), and a small compiled residual checks the point, so
-a step allocates only what it returns. Every outcome other
-than "the data are finite, DAQP says optimal and the residual is within PRIMAL_TOL" goes
-through the general :func:`hocbf.qp.solve.verify` on a :class:`QP` copy, with the same
-statuses and reasons as :func:`hocbf.qp.solve_qp`.
+:mod:`hocbf.qp.daqp_direct` allows it), and the verdict of :mod:`hocbf.qp.measure`
+(:func:`~hocbf.qp.measure.verdict_function`: the data check, the residual and the KKT
+conditions with DAQP's multipliers -- the rule the compiled rollout's step applies)
+decides whether DAQP's answer is trusted, so a step allocates only what it returns.
+Every answer it does not trust goes through the general :func:`hocbf.qp.solve.verify`
+on a :class:`QP` copy, with the same statuses and reasons as :func:`hocbf.qp.solve_qp`
+(the rollout hands such a step to the same code).
 
 Before DAQP runs, one small compiled Function divides every row by its scale
-:func:`hocbf.qp.problem.row_scales` into private buffers, which DAQP reads (the filters'
-own buffers keep the unscaled rows). The compiled residual is then the measure of
-:mod:`hocbf.qp.verify` on the scaled rows, where it needs no further scaling, and it
-also checks the data (finite H, f, A, c; a box with no NaN, lower < +inf, upper > -inf,
-lower <= upper): non-finite data reach DAQP, which always returns, but never an OPTIMAL.
+:func:`hocbf.qp.problem.row_scales` into private buffers, which DAQP and the verdict read
+(the filters' own buffers keep the unscaled rows); a filter's step writes its rows
+divided by that scale already (``scaled_rows``), and the scale of such a row is 1.
+Non-finite data reach DAQP, which always returns, but never an OPTIMAL.
 
 Layout (DAQP's): ``blower <= [u; A u] <= bupper``, the first n entries the box.
 """
@@ -30,10 +31,9 @@ from hocbf.core.compiled import CompiledFunction, CompileMode
 from hocbf.errors import DimensionError
 from hocbf.qp.backends import daqp_result, load_backend
 from hocbf.qp.daqp_direct import direct_solver
-from hocbf.qp.measure import unit_rows, worst_violation
+from hocbf.qp.measure import unit_rows, verdict_function
 from hocbf.qp.problem import QP, QPSolution, QPStatus
 from hocbf.qp.solve import OPTIMAL_REASON, verify
-from hocbf.qp.verify import PRIMAL_TOL
 
 
 class PreparedQP:
@@ -47,8 +47,7 @@ class PreparedQP:
         row_names: k labels, for messages.
         scaled_rows: the caller writes every row at unit inf-norm (``a_i / s_i``, ``c_i / s_i``
             with qp.verify's scale); then no copy is scaled for DAQP.
-        compile: how the residual check runs (:class:`~hocbf.core.compiled.CompileMode`);
-            as C it saves about 0.2 us a step at n = 3 and 0.5 us at n = 7 over the VM.
+        compile: how the verdict runs (:class:`~hocbf.core.compiled.CompileMode`).
 
     Attributes (write them in place, never rebind):
         H: (n, n), the identity unless changed.
@@ -56,6 +55,7 @@ class PreparedQP:
         A: (k, n) rows, C-contiguous.
         blower: (n + k,) ``[lower; c]``.
         bupper: (n + k,) ``[upper; +inf...]``.
+        H is read as symmetric (the QP contract); the verdict uses its transpose.
         residual: :func:`hocbf.qp.residual` of the last point :meth:`solve_point` accepted.
     """
 
@@ -90,24 +90,28 @@ class PreparedQP:
             a_flat, self.blower = prepare.inputs
             a_scaled, blower_scaled = prepare.outputs
         self.A = a_flat.reshape(k, n)
+        # DAQP's multipliers (box first) land here; the verdict reads them in place
+        self._lam = np.zeros(n + k)
         check = CompiledFunction(
-            _residual_function(n, k),
+            _verdict_function(n, k),
             compile=compile,
-            inputs=(None, a_scaled, blower_scaled, self.bupper, self.H.reshape(-1), self.f),
-        )
+            inputs=(self.H.reshape(-1), self.f, a_scaled, blower_scaled, self.bupper, None,
+                    self._lam[n:], self._lam[:n]),
+        )  # fmt: skip
         self._check = check
-        self._u = check.inputs[0]
+        self._u = check.inputs[5]
         self._verdict, self._clipped = check.outputs
         self.residual = math.nan
         # DAQP copies sense into its own workspace, so one zero array serves every call.
         self._sense = np.zeros(n + k, dtype=np.intc)
         self._daqp = load_backend("daqp")
-        # DAQP reads the scaled rows; the direct call writes the point straight into the
-        # residual check's input.
+        # DAQP reads the scaled rows; the direct call writes the point and the multipliers
+        # straight into the verdict's inputs.
         self._A_scaled = a_scaled.reshape(k, n)
         self._blower_scaled = blower_scaled
         self._direct = direct_solver(
-            self.H, self.f, self._A_scaled, self.bupper, blower_scaled, self._sense, self._u
+            self.H, self.f, self._A_scaled, self.bupper, blower_scaled, self._sense, self._u,
+            self._lam,
         )
         self._raw: tuple[np.ndarray | None, int, int | None] | None = (None, 0, None)
 
@@ -121,7 +125,8 @@ class PreparedQP:
 
     def solve_point(self) -> np.ndarray | None:
         """Solve with DAQP; the point clipped to the box (a new array) if DAQP reports
-        optimal and its residual is <= PRIMAL_TOL, else None (then see :meth:`solution`)."""
+        optimal and :mod:`hocbf.qp.measure`'s verdict trusts it, else None (then see
+        :meth:`solution`)."""
         if self._prepare is not None:
             self._prepare.evaluate()
         direct = self._direct
@@ -136,13 +141,12 @@ class PreparedQP:
             self._raw = (x, exitflag, info["iterations"])
             if exitflag > 0:
                 self._u[:] = x
+                self._lam[:] = info["lam"]
         if exitflag <= 0:
             return None
         self._check.evaluate()
-        res, total, box_faults = self._verdict.tolist()
-        # Non-finite data reach DAQP (it always returns), never an OPTIMAL: the residual
-        # alone would hide a NaN, as fmax drops it. solution() then names the entry.
-        if res <= PRIMAL_TOL and math.isfinite(total) and not box_faults:
+        res, verified = self._verdict.tolist()
+        if verified > 0.5:
             self.residual = res
             # The residual is verified <= PRIMAL_TOL; clipping removes only that round-off.
             return self._clipped.copy()
@@ -190,8 +194,8 @@ class PreparedQP:
 
 @functools.cache
 def _prepare_function(n: int, k: int) -> ca.Function:
-    """(A row-major, blower) -> (A scaled, blower scaled): row i and c_i divided by
-    ``max(||a_i||_inf, ROW_NORM_FLOOR)`` (qp.problem.row_scales), the box part copied."""
+    """(A row-major, blower) -> (A scaled, blower scaled): row i and c_i divided by its
+    scale (:func:`hocbf.qp.measure.row_scale`), the box part copied."""
     a_flat = ca.SX.sym("A", n * k)
     lo = ca.SX.sym("blower", n + k)
     rows, rhs = unit_rows(ca.reshape(a_flat, n, k).T, lo[n:])
@@ -200,36 +204,15 @@ def _prepare_function(n: int, k: int) -> ca.Function:
 
 
 @functools.cache  # one per size: every prepared QP of that size shares its compiled code
-def _residual_function(n: int, k: int) -> ca.Function:
-    """(u, scaled A row-major, scaled blower, bupper, H, f) -> [residual, data sum, box
-    faults], and u clipped to the box.
-
-    residual: :func:`hocbf.qp.measure.worst_violation` (qp.verify's measure; the rows
-        are already divided by their scales).
-    data sum: of u, the rows' gaps ``c_i - a_i u``, H and f; finite iff all of them are,
-        and a NaN/inf entry of a row or of c makes its gap NaN/inf (an overflow only sends
-        the step to the general check, which names the entry or clears it).
-    box faults: coordinates where ``lower <= upper`` fails, which a NaN bound does (any
-        comparison with NaN is false); lower = +inf or upper = -inf make the residual inf.
-        The fmax chain of the residual drops NaN, so these two outputs guard it.
-    """
-    u = ca.SX.sym("u", n)
-    a_flat = ca.SX.sym("A", n * k)
-    lo = ca.SX.sym("blower", n + k)
-    hi = ca.SX.sym("bupper", n + k)
-    h_flat = ca.SX.sym("H", n * n)
-    f = ca.SX.sym("f", n)
-    A = ca.reshape(a_flat, n, k).T  # row-major data
-    worst = worst_violation(A, lo[n:], u, lo[:n], hi[:n])
-    ordered = ca.SX(0.0)
-    for j in range(n):
-        ordered += lo[j] <= hi[j]
-    total = ca.sum1(u) + ca.sum1(h_flat) + ca.sum1(f)
-    for i in range(k):
-        total += lo[n + i] - ca.dot(A[i, :].T, u)
+def _verdict_function(n: int, k: int) -> ca.Function:
+    """(H, f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x) -> ([residual,
+    verified], u clipped to the box): :func:`hocbf.qp.measure.verdict_function` (A
+    row-major is its At column-major) and the clip."""
+    verdict = verdict_function(n, k)
+    args = verdict.mx_in()
+    residual, verified = verdict(*args)
+    u, lo, hi = args[5], args[3], args[4]
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
     return ca.Function(
-        "qp_residual",
-        [u, a_flat, lo, hi, h_flat, f],
-        [ca.densify(ca.vertcat(worst, total, n - ordered)), ca.densify(clipped)],
-    )
+        "qp_fast_verdict", args, [ca.vertcat(residual, verified), clipped]
+    ).expand()

@@ -1,9 +1,10 @@
 """The violation measure and the KKT check of hocbf.qp, stated once with CasADi.
 
-:mod:`hocbf.qp.verify` defines the measure in NumPy for any QP (rows scaled by
-``s_i = max(||a_i||_inf, ROW_NORM_FLOOR)``). Compiled code states the rows at unit
-inf-norm already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
-:class:`hocbf.qp.fast.PreparedQP`), so there the measure needs no further scaling. This
+:mod:`hocbf.qp.verify` defines the measure in NumPy for any QP (rows divided by their
+:func:`row_scale`, ``||a_i||_inf``, or 1 for a zero row). Compiled code states the rows
+divided by it already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
+:class:`hocbf.qp.fast.PreparedQP`); the scale of such a row is exactly 1, so there the
+measure needs no further scaling. This
 module is its one symbolic form, used by the fast single step (:mod:`hocbf.qp.fast`) and
 inside the compiled rollout's step (:mod:`hocbf.sim.compiled_step`), where it and the KKT
 check give one verdict per step from the QP data -- independently of what the solver
@@ -44,12 +45,19 @@ def finite(*exprs: Any) -> Any:
     return ca.fabs(ca.sum1(ca.vertcat(*parts))) < ca.inf
 
 
+def row_scale(a: ca.SX) -> ca.SX:
+    """The scale of a row a (1, nz) or (nz,): ``||a||_inf`` where that is at least
+    ROW_NORM_FLOOR, else 1 -- :func:`hocbf.qp.problem.row_scales` (NumPy) and
+    ``hocbf_row_scale`` (C) in CasADi. Exactly 1 for a row at unit inf-norm."""
+    norm = ca.mmax(ca.fabs(a))
+    return ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
+
+
 def unit_rows(A: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Rows of ``A`` (k, nz) and ``c`` (k,) divided by qp.verify's scale
-    ``max(||a_i||_inf, ROW_NORM_FLOOR)``."""
+    """Rows of ``A`` (k, nz) and ``c`` (k,) divided by their :func:`row_scale`."""
     rows, rhs = [], []
     for i in range(A.shape[0]):
-        scale = ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
+        scale = row_scale(A[i, :])
         rows.append(A[i, :] / scale)
         rhs.append(c[i] / scale)
     if not rows:
@@ -166,11 +174,6 @@ def _switched_off(A: ca.SX, c: ca.SX, i: int) -> ca.SX:
     return ca.logic_and(c[i] == -ca.inf, ca.sum1(ca.fabs(A[i, :].T)) == 0)
 
 
-def _row_scale(A: ca.SX, i: int) -> ca.SX:
-    """qp.problem.row_scales of row i (1 for a row already at unit inf-norm)."""
-    return ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
-
-
 def _one_row(a: ca.SX, c: ca.SX, scale: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
     """qp.verify._one_row_least_violation: ``max(0, (c - max_box a z) / scale)``; the
     box's best reach puts each coordinate at the bound of the sign of a_j (zero entries
@@ -258,7 +261,7 @@ def least_violation_bracket(
     if k == 0:
         return ca.SX(0.0), ca.SX(0.0), closed
     off = [_switched_off(A, c, i) for i in range(k)]
-    scale = [_row_scale(A, i) for i in range(k)]
+    scale = [row_scale(A[i, :]) for i in range(k)]
     unit = [(A[i, :].T / scale[i], c[i] / scale[i]) for i in range(k)]
     one = [_one_row(A[i, :].T, c[i], scale[i], lower, upper) for i in range(k)]
     one_raw = [_one_row_raw(A[i, :].T, c[i], scale[i], lower, upper) for i in range(k)]
@@ -304,7 +307,7 @@ def least_violation_function(nz: int, k: int) -> ca.Function:
     s_lv, proved, closed = least_violation_bracket(A, c, lower, upper)
     certified = ca.logic_and(closed, proved > PRIMAL_TOL)
     margin = 1e-9 * (1.0 + s_lv)
-    scale = [_row_scale(A, i) for i in range(k)]
+    scale = [row_scale(A[i, :]) for i in range(k)]
     unit = [A[i, :] / scale[i] for i in range(k)]
     relaxed = [(c[i] - (s_lv + margin) * scale[i]) / scale[i] for i in range(k)]
     At_unit = ca.vertcat(*unit).T if k else ca.SX(nz, 0)
@@ -318,5 +321,5 @@ def row_violation(A: ca.SX, c: ca.SX, z: ca.SX) -> ca.SX:
     switched-off rows give -inf, so they never count)."""
     worst = ca.SX(0.0)
     for i in range(A.shape[0]):
-        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / _row_scale(A, i))
+        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / row_scale(A[i, :]))
     return worst

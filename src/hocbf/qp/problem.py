@@ -17,19 +17,26 @@ from numpy.typing import ArrayLike
 from hocbf.errors import BoundsError, DimensionError, HocbfError
 
 ROW_NORM_FLOOR = 1e-12
-"""Rows with ``||a_i||_inf`` below this are zero rows, scaled by the floor; the violation
-measure that uses it is documented in :mod:`hocbf.qp.verify`."""
+"""Rows with ``||a_i||_inf`` below this are zero rows: the constant constraint ``0 >= c_i``,
+kept in their own units (scale 1). The measure that uses it is documented in
+:mod:`hocbf.qp.verify`."""
 
 
 def row_scales(A: np.ndarray) -> np.ndarray:
-    """(k,) scale ``max(||A_i||_inf, ROW_NORM_FLOOR)`` of each general row of A (k, n).
+    """(k,) scale ``s_i`` of each general row of A (k, n): ``||A_i||_inf`` where that is at
+    least ROW_NORM_FLOOR, else 1 (a zero row keeps its units).
 
-    The one row scale of the library (see :mod:`hocbf.qp.verify`): residuals divide
-    by it and DAQP is handed the rows divided by it.
+    The one row scale of the library (see :mod:`hocbf.qp.verify`): residuals divide by it,
+    DAQP is handed the rows divided by it, and the filters' steps write their rows divided
+    by it. It is idempotent -- a row divided by its scale has scale 1 exactly -- so rows
+    written at unit inf-norm read the same to every reader, whether it divides again or
+    not. The same rule is :func:`hocbf.qp.measure.row_scale` (CasADi) and
+    ``hocbf_row_scale`` (C, :mod:`hocbf.runtime`).
     """
     if A.shape[0] == 0:
         return np.ones(0)
-    return np.maximum(ROW_NORM_FLOOR, np.abs(A).max(axis=1))
+    norm = np.abs(A).max(axis=1)
+    return np.where(norm >= ROW_NORM_FLOOR, norm, 1.0)
 
 
 class QPError(HocbfError, ValueError):

@@ -1,18 +1,24 @@
 """Independent checks of a backend's answer, and the least-violation fallback input.
 
-THE violation measure of the library (every residual in hocbf.qp uses it, and the
-fast path's compiled residual in :mod:`hocbf.qp.fast` repeats it symbolically):
+THE violation measure of the library (every residual in hocbf.qp uses it; its symbolic
+form, for the compiled step and the rollout, is :mod:`hocbf.qp.measure`, its C form
+``hocbf_residual`` in :mod:`hocbf.runtime`):
 
-* general row i, ``a_i u >= c_i``, is scaled by ``s_i = max(||a_i||_inf, ROW_NORM_FLOOR)``
-  and its violation is ``(c_i - a_i u) / s_i``. For ``||a_i||_inf >= ROW_NORM_FLOOR``
-  that is the distance to the row's half-space measured in units of the row's own size:
-  it bounds the Euclidean distance from above (``||a||_inf <= ||a||_2``), so rows written
-  in tiny units (``1e-11 * b``) are enforced as strictly as unit rows, and rows in large
-  units (torque-level rows ~1e3) are not judged more harshly;
-* a zero row (``||a_i||_inf < ROW_NORM_FLOOR``) is the constant constraint ``0 >= c_i``
-  judged on the floor's scale: it passes iff ``c_i <= PRIMAL_TOL * ROW_NORM_FLOOR``;
+* general row i, ``a_i u >= c_i``, is divided by its scale ``s_i``
+  (:func:`hocbf.qp.problem.row_scales`): ``||a_i||_inf`` where that is at least
+  ``ROW_NORM_FLOOR`` = 1e-12, and its violation is ``(c_i - a_i u) / s_i``. That is the
+  distance to the row's half-space in units of the row's own size: it bounds the
+  Euclidean distance from above (``||a||_inf <= ||a||_2``), so rows written in tiny units
+  (``1e-11 * b``) are enforced as strictly as unit rows, and rows in large units
+  (torque-level rows ~1e3) are not judged more harshly;
+* a zero row (``||a_i||_inf < ROW_NORM_FLOOR``) has no direction to measure along: it is
+  the constant constraint ``0 >= c_i`` in its own units (scale 1), like a box side, and
+  passes iff ``c_i - a_i u <= PRIMAL_TOL``;
 * box bounds are rows of the identity, so their scale is 1;
 * NaN anywhere (a NaN point, NaN data) makes the measure ``inf``, never 0.
+
+The scale is idempotent (a row divided by it has scale 1), so the rows a filter's step
+writes divided by it read the same to every reader.
 
 With that measure:
 
@@ -21,8 +27,9 @@ With that measure:
 * a QP is *feasible within tolerance* iff the minimum is <= :data:`PRIMAL_TOL`;
   :func:`certify_infeasible` is True only where a lower bound on the minimum, proved
   from the QP's own data (:mod:`hocbf.qp.certificate`), exceeds it;
-* DAQP is handed rows divided by the same ``s_i`` (``backends.solve_daqp`` and
-  ``fast.PreparedQP``), so its own primal tolerance speaks the same measure.
+* DAQP is handed rows divided by the same ``s_i`` (``backends.solve_daqp``,
+  ``fast.PreparedQP`` and the filters' steps), so its own primal tolerance speaks the
+  same measure.
 
 Data that are not finite (NaN/inf in H, q, A, c; a NaN bound, lower = +inf, upper =
 -inf, lower > upper) are caught by :func:`data_fault` before any backend runs.
@@ -39,7 +46,7 @@ from hocbf.errors import DimensionError, HocbfError
 from hocbf.qp.backends import RawFlag, solve_daqp
 from hocbf.qp.certificate import Bracket, bracket_lp, closed_form_margin, farkas_bound, unit_rows
 
-# ROW_NORM_FLOOR and row_scales live in problem.py (backends need them) but belong here.
+# ROW_NORM_FLOOR and row_scales live in problem.py (backends need them).
 from hocbf.qp.problem import QP, ROW_NORM_FLOOR, QPError, drop_vacuous_rows, row_scales  # noqa: F401
 from hocbf.qp.working_set import polish_working_set
 

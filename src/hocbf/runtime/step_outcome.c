@@ -23,9 +23,9 @@
 #endif
 
 HOCBF_API double hocbf_row_scale(const double *a, int nz) {
-    double s = HOCBF_ROW_NORM_FLOOR;
+    double s = 0.0;
     for (int j = 0; j < nz; ++j) s = fabs(a[j]) > s ? fabs(a[j]) : s;
-    return s;
+    return s >= HOCBF_ROW_NORM_FLOOR ? s : 1.0;
 }
 
 HOCBF_API double hocbf_residual(int nz, int k, const double *At, const double *blower,

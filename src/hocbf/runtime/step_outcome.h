@@ -78,7 +78,8 @@ typedef struct {
     double certified_lower; /* proved lower bound on the least violation (-inf if none) */
 } hocbf_outcome;
 
-/* The row scale max(||a||_inf, ROW_NORM_FLOOR) of a row a (nz). */
+/* The row scale of a row a (nz): ||a||_inf where that is >= ROW_NORM_FLOOR, else 1 (a
+ * zero row keeps its units); hocbf.qp.problem.row_scales, hocbf.qp.measure.row_scale. */
 HOCBF_API double hocbf_row_scale(const double *a, int nz);
 
 /* qp.verify.residual: worst of the box violations and the scaled row violations of z;
