@@ -32,8 +32,13 @@ KINDS = (
 )
 """Case kinds; every kind but "nonfinite" has finite data."""
 
-# Rows with an inf-norm below this are judged as the constant constraint 0 >= c (qp.verify).
+# Rows with an inf-norm below this are the constant constraint 0 >= c in their own units
+# (scale 1), as qp.verify documents.
 _FLOOR = 1e-12
+
+
+def _scale(norm):
+    return np.where(norm >= _FLOOR, norm, 1.0)
 # "Clearly feasible": some input in the box satisfies every row with this much margin
 # (geometric distance), so a FAILED answer there is the solver's fault, not round-off.
 CLEAR_MARGIN = 1e-3
@@ -111,7 +116,7 @@ def violation(qp: QP, u: np.ndarray) -> float:
         return math.inf
     worst = max(0.0, float((qp.lower - u).max()), float((u - qp.upper).max()))
     for a, ci in zip(qp.A, qp.c, strict=True):
-        worst = max(worst, (ci - float(a @ u)) / max(float(np.abs(a).max()), _FLOOR))
+        worst = max(worst, (ci - float(a @ u)) / float(_scale(np.abs(a).max())))
     return worst
 
 
@@ -139,7 +144,7 @@ def best_margin(qp: QP) -> float:
     n, k = qp.n, qp.k
     if k == 0:
         return math.inf
-    norms = np.maximum(np.abs(qp.A).max(axis=1), _FLOOR)
+    norms = _scale(np.abs(qp.A).max(axis=1))
     # max s  s.t.  (a_i u - c_i) / norm_i >= s, box; s capped so the LP stays bounded.
     A_ub = np.hstack((-qp.A / norms[:, None], np.ones((k, 1))))
     b_ub = -qp.c / norms

@@ -141,16 +141,28 @@ def test_symbolic_certified_never_exceeds_the_python_certificate(k):
 
 
 def test_zero_rows_never_reach_highs():
-    # a zero row is the constant 0 >= c: scaled by the floor once it is 1.4e9 (the
-    # HiGHS "Model error" came from 3.6e23 after scaling twice)
+    # a zero row is the constant 0 >= c in its own units (scale 1); scaled by a floor of
+    # 1e-12 it was 1.4e9 (and HiGHS's "Model error" came from 3.6e23 after scaling twice)
     A = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, -0.25], [1.0, -0.25], [0.3, 1.0]])
     c = np.array([1.40625e-3, 1.40625e-3, -3.89, -1.285, -5.0])
     qp = QP(np.eye(2), np.zeros(2), A, c, -np.ones(2), np.ones(2))
     sol = solve_qp(qp)
     assert sol.status is QPStatus.INFEASIBLE
-    assert sol.least_violation == pytest.approx(1.40625e-3 / 1e-12)
+    assert sol.least_violation == pytest.approx(1.40625e-3)
     u, worst = closest_least_violation(qp)
-    assert np.all(np.abs(u) <= 1) and worst == pytest.approx(1.40625e9)
+    assert np.all(np.abs(u) <= 1) and worst == pytest.approx(1.40625e-3)
+
+
+def test_a_zero_row_does_not_wipe_out_the_other_rows_in_the_fallback():
+    # 0 >= 1e-3 and u0 >= 0.5: every input violates the zero row by 1e-3, so the fallback
+    # relaxes u0 >= 0.5 by 1e-3 only (u0 = 0.499); at the zero row's old scale 1e-12 the
+    # least violation was 1e9 and the relaxed row u0 >= 0.5 - 1e9 let u0 = 0
+    qp = QP(np.eye(2), np.zeros(2), np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([1e-3, 0.5]),
+            -np.ones(2), np.ones(2))  # fmt: skip
+    assert solve_qp(qp).status is QPStatus.INFEASIBLE
+    u, worst = closest_least_violation(qp)
+    assert worst == pytest.approx(1e-3, abs=1e-8)  # the relaxation's margin 1e-9
+    np.testing.assert_allclose(u, [0.499, 0.0], atol=1e-8)
 
 
 def test_a_relaxed_point_outside_the_box_is_clipped_and_measured(monkeypatch):

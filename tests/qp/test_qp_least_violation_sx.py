@@ -35,7 +35,8 @@ def random_case(rng, n, k, kind):
     c = rng.normal(size=k) * rng.choice([0.1, 1.0, 5.0])
     A = A / np.abs(A).max(axis=1, keepdims=True)  # the step's rows: unit inf-norm
     if kind == "zero_row":
-        A[-1], c[-1] = 0.0, rng.normal() * 1e-6
+        # a zero row keeps its units: c of either sign, above HiGHS's tolerance 1e-7
+        A[-1], c[-1] = 0.0, rng.normal() * 1e-3
     lower, upper = -rng.uniform(0.1, 2.0, n), rng.uniform(0.1, 2.0, n)
     return A, c, lower, upper
 
@@ -64,7 +65,7 @@ def test_least_violation_matches_numpy_closed_form_and_highs(k, kind):
         (s_lv, certified, _, _), A, c = evaluate(A, c, lower, upper, off)
         qp = QP(np.eye(n), np.zeros(n), A, c, lower, upper)
         ref = min_worst_violation(qp)  # drops the switched-off rows itself
-        # round-off of the scaled data (a zero row's c / 1e-12 is large), nothing more
+        # round-off of the scaled data, nothing more
         keep = ~(np.isneginf(c) & (A == 0).all(axis=1))
         size = float(np.max(np.abs(c[keep] / row_scales(A[keep])), initial=1.0))
         assert s_lv[0] == pytest.approx(ref, rel=1e-12, abs=1e-14 * size)

@@ -49,10 +49,13 @@ def test_residual_scales_rows_with_small_coefficients_up():
     assert residual(qp, np.zeros(1)) == pytest.approx(5.0)
 
 
-def test_residual_of_zero_row_uses_the_floor():
-    # 0 u >= 1e-15: judged on the floor's scale, 1e-15 / 1e-12 = 1e-3 > PRIMAL_TOL.
-    qp = QP.checked(np.eye(1), np.zeros(1), [[0.0]], [1e-15], [-9.0], [9.0])
-    assert residual(qp, np.zeros(1)) == pytest.approx(1e-15 / ROW_NORM_FLOOR)
+def test_residual_of_a_zero_row_is_its_constant_in_its_own_units():
+    # 0 u >= c is judged as it stands (scale 1, like a box side): 1e-15 passes, 2e-6 not;
+    # a row just below the floor too, a row at the floor is divided by its norm
+    for a, c, want in ((0.0, 1e-15, 1e-15), (0.0, 2e-6, 2e-6), (0.5 * ROW_NORM_FLOOR, 1e-9, 1e-9),
+                       (ROW_NORM_FLOOR, 1e-15, 1e-3)):  # fmt: skip
+        qp = QP.checked(np.eye(1), np.zeros(1), [[a]], [c], [-9.0], [9.0])
+        assert residual(qp, np.zeros(1)) == pytest.approx(want, rel=1e-12)
 
 
 def test_residual_counts_box_violation_unscaled():
@@ -208,7 +211,8 @@ def test_lp_least_violation_of_one_row_matches_vertex_enumeration(qp):
     # A linear function peaks at a vertex of the box: enumerate all 2^n of them.
     vertices = itertools.product(*zip(qp.lower, qp.upper, strict=True))
     best = max(float(qp.A[0] @ np.array(v)) for v in vertices)
-    expected = max(0.0, (qp.c[0] - best) / max(ROW_NORM_FLOOR, np.abs(qp.A[0]).max()))
+    norm = np.abs(qp.A[0]).max()
+    expected = max(0.0, (qp.c[0] - best) / (norm if norm >= ROW_NORM_FLOOR else 1.0))
     assert least_violation(qp)[1] == pytest.approx(expected, abs=1e-8)
 
 

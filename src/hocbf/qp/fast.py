@@ -141,7 +141,8 @@ class PreparedQP:
             self._raw = (x, exitflag, info["iterations"])
             if exitflag > 0:
                 self._u[:] = x
-                self._lam[:] = info["lam"]
+                # no multipliers, no KKT check: NaN fails it (the claim goes to verify)
+                self._lam[:] = info.get("lam", math.nan)
         if exitflag <= 0:
             return None
         self._check.evaluate()
