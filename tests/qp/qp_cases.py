@@ -39,6 +39,8 @@ _FLOOR = 1e-12
 
 def _scale(norm):
     return np.where(norm >= _FLOOR, norm, 1.0)
+
+
 # "Clearly feasible": some input in the box satisfies every row with this much margin
 # (geometric distance), so a FAILED answer there is the solver's fault, not round-off.
 CLEAR_MARGIN = 1e-3

@@ -110,7 +110,13 @@ class PreparedQP:
         self._A_scaled = a_scaled.reshape(k, n)
         self._blower_scaled = blower_scaled
         self._direct = direct_solver(
-            self.H, self.f, self._A_scaled, self.bupper, blower_scaled, self._sense, self._u,
+            self.H,
+            self.f,
+            self._A_scaled,
+            self.bupper,
+            blower_scaled,
+            self._sense,
+            self._u,
             self._lam,
         )
         self._raw: tuple[np.ndarray | None, int, int | None] | None = (None, 0, None)
@@ -214,6 +220,4 @@ def _verdict_function(n: int, k: int) -> ca.Function:
     residual, verified = verdict(*args)
     u, lo, hi = args[5], args[3], args[4]
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
-    return ca.Function(
-        "qp_fast_verdict", args, [ca.vertcat(residual, verified), clipped]
-    ).expand()
+    return ca.Function("qp_fast_verdict", args, [ca.vertcat(residual, verified), clipped]).expand()
