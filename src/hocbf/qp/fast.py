@@ -212,12 +212,16 @@ def _prepare_function(n: int, k: int) -> ca.Function:
 
 @functools.cache  # one per size: every prepared QP of that size shares its compiled code
 def _verdict_function(n: int, k: int) -> ca.Function:
-    """(H, f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x) -> ([residual,
-    verified], u clipped to the box): :func:`hocbf.qp.measure.verdict_function` (A
-    row-major is its At column-major) and the clip."""
-    verdict = verdict_function(n, k)
-    args = verdict.mx_in()
-    residual, verified = verdict(*args)
-    u, lo, hi = args[5], args[3], args[4]
+    """(H, f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x), every input a
+    flat vector -> ([residual, verified], u clipped to the box):
+    :func:`hocbf.qp.measure.verdict_function` (A row-major is its At column-major, H is
+    read as symmetric) and the clip."""
+    h_flat, f, a_flat = ca.SX.sym("H", n * n), ca.SX.sym("f", n), ca.SX.sym("A", n * k)
+    lo, hi, u = ca.SX.sym("blower", n + k), ca.SX.sym("bupper", n + k), ca.SX.sym("u", n)
+    lam_a, lam_x = ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n)
+    residual, verified = verdict_function(n, k)(
+        ca.reshape(h_flat, n, n), f, ca.reshape(a_flat, n, k), lo, hi, u, lam_a, lam_x
+    )
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
-    return ca.Function("qp_fast_verdict", args, [ca.vertcat(residual, verified), clipped]).expand()
+    inputs = [h_flat, f, a_flat, lo, hi, u, lam_a, lam_x]
+    return ca.Function("qp_fast_verdict", inputs, [ca.vertcat(residual, verified), clipped])
