@@ -32,7 +32,8 @@ DEFAULT_PENALTY = 1e8
 
 
 def worst_scaled_violation(rows: list[tuple[ca.SX, ca.SX]], u: ca.SX) -> ca.SX:
-    """max(0, max_i c_i / s_i - (a_i / s_i) @ u), s_i = max(||a_i||_inf, 1e-12): the QP
+    """max(0, max_i c_i / s_i - (a_i / s_i) @ u), s_i the row scale
+    (:func:`hocbf.qp.measure.row_scale`: ||a_i||_inf, or 1 for a zero row): the QP
     layer's measure (:mod:`hocbf.qp.measure`) of u (q,) on the rows (a_i (1, q), c_i)."""
     A = ca.vertcat(*(ca.reshape(a, 1, a.numel()) for a, _ in rows))
     c = ca.vertcat(*(c for _, c in rows))
@@ -56,8 +57,8 @@ class SlackHOCBFFilter(SafetyFilter):
     When the box binds, u goes to the box and s_i takes what the box cannot do.
 
     A step is *relaxed* when the returned u violates some barrier's condition (9) by more
-    than ``relax_tol``, measured like the QP verification: (c_i - a_i @ u) scaled by
-    max(||a_i||_inf, 1e-12) (hocbf.qp.verify's measure). Default PRIMAL_TOL = 1e-6.
+    than ``relax_tol``, measured like the QP verification: (c_i - a_i @ u) divided by
+    the row scale ||a_i||_inf, or 1 for a zero row (hocbf.qp.verify's measure). Default PRIMAL_TOL = 1e-6.
 
     Args:
         system, bounds, solver, on_infeasible, compile, weight: see
