@@ -1,8 +1,9 @@
 """The numeric driver of a filter's step Function: one control step on fixed buffers.
 
 The step Function (C code or CasADi's VM) writes the QP straight into a
-:class:`~hocbf.qp.fast.PreparedQP`; DAQP solves it and a compiled residual checks the
-point. Every outcome but a verified optimum goes through :func:`hocbf.qp.solve.verify`
+:class:`~hocbf.qp.fast.PreparedQP`; DAQP solves it and the verdict of
+:mod:`hocbf.qp.measure` (the rollout's: data check, residual, KKT) decides whether its
+answer is trusted. Every other outcome goes through :func:`hocbf.qp.solve.verify`
 (certificates) and :func:`interpret` (policy and fallback), exactly as ``solve_qp``.
 Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
 """
