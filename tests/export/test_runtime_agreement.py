@@ -142,3 +142,52 @@ def test_the_outcome_is_stated_once_in_c():
     assert unit.count("update_ldp(HOCBF_UPDATE_ALL") == 0  # one masked call per API
     assert unit.count("daqp_update_ldp(mask") == 1 and unit.count(" update_ldp(mask") == 1
     assert "hocbf_cold_solve" in runtime_inline()
+
+
+def near_zero_rows() -> StandIn:
+    """Two rows on u (2,): ``x0 (1, -1) u >= x1`` (x0 around the row-scale floor 1e-12, x1
+    down to 1e-18) and ``(1, 1) u >= x2``, written as the steps write them (divided by
+    their scale, which leaves a row below the floor as it is)."""
+    t, x, u_nom, lo, hi, dlo, dhi, p, s = _symbols(3, 2, 0, 1)
+    rows, rhs = [], []
+    for a, c in ((x[0] * ca.DM([1.0, -1.0]), x[1]), (ca.DM([1.0, 1.0]), x[2])):
+        norm = ca.mmax(ca.fabs(a))
+        scale = ca.if_else(norm >= 1e-12, norm, 1.0)  # the one row scale, written out
+        rows.append(a / scale)
+        rhs.append(c / scale)
+    At, c = ca.horzcat(*rows), ca.vertcat(*rhs)
+    flags = ca.vertcat(0.0, _finite(u_nom, At, c, lo, hi))
+    outs = [ca.SX.eye(2), -u_nom, At, ca.vertcat(lo, c), ca.vertcat(hi, ca.inf, ca.inf)]
+    outs += [ca.SX(1.0), ca.fmin(ca.fmax(u_nom, lo), hi), flags, ca.SX(0.0)]
+    step = ca.Function("near_zero_step", [t, x, u_nom, lo, hi, dlo, dhi, p, s], outs,
+                       IN_NAMES, OUT_NAMES)  # fmt: skip
+    return StandIn(step, 3, 2, 0, 1, np.zeros(1), np.full(2, -1.0), np.full(2, 1.0),
+                   {"zero": slice(0, 1)})  # fmt: skip
+
+
+def test_rows_at_the_floor_get_one_scale_in_c_and_python(tmp_path):
+    # on either side of ROW_NORM_FLOOR with right-hand sides from 1e-18 to 1e-3: the C
+    # runtime's hocbf_row_scale and qp.problem.row_scales give every row one status (with
+    # the floor as a zero row's scale in both, DAQP's update path in C called 0 >= 1e-5
+    # feasible: 54 of these 400 rows were FAILED in C and INFEASIBLE in Python)
+    rng = np.random.default_rng(5)
+    n_rows = 400
+    a = np.where(rng.random(n_rows) < 0.3, 0.0, 10.0 ** rng.uniform(-14, -10, n_rows))
+    c0 = rng.choice([-1.0, 1.0], n_rows) * 10.0 ** rng.uniform(-18, -3, n_rows)
+    c1 = rng.uniform(-1.0, 3.0, n_rows)
+    u_nom = rng.uniform(-2.0, 2.0, (n_rows, 2))
+    rows = np.column_stack([np.zeros(n_rows), a, c0, c1, u_nom])
+    standin = near_zero_rows()
+    export = export_c(standin.step, tmp_path, "near_zero", **standin.export_kwargs())
+    build(export)
+    c_status, py_status, du, _ = compare(standin, export, rows)
+    counts = {code: int((py_status == code).sum()) for code in set(py_status.tolist())}
+    assert counts.get(CODES[QPStatus.OPTIMAL], 0) >= 50, counts
+    assert counts.get(CODES[QPStatus.INFEASIBLE], 0) >= 50, counts
+    np.testing.assert_array_equal(c_status, py_status)
+    # a zero row that holds only within the tolerance (0 < c <= PRIMAL_TOL): Python's DAQP
+    # (its set-up path) moves its point by up to c, the C runtime leaves the row out
+    tolerated = (np.abs(a) < 1e-12) & (c0 > 0) & (c0 <= 1e-6)
+    assert du.size == n_rows  # every row solves a QP (mode 1, finite data)
+    assert du[~tolerated].max() <= 1e-9, du[~tolerated].max()
+    assert du.max() <= 1e-6, du.max()

@@ -186,8 +186,22 @@ HOCBF_API int hocbf_cold_solve(hocbf_solver *s, const double *At, const double *
             if (zero) a[0] = 1.0;
             continue;
         }
+        double norm = 0.0;
+        for (int j = 0; j < nz; ++j) norm = fabs(a[j]) > norm ? fabs(a[j]) : norm;
+        if (norm < HOCBF_ROW_NORM_FLOOR && blower[nz + i] > -INFINITY) {
+            /* a zero row is the constant 0 >= c (scale 1): decided here, as DAQP's set-up
+             * (Python's daqp.solve) decides it; its update path called 0 >= 1e-5 feasible */
+            if (blower[nz + i] > d->settings.primal_tol) {
+                d->result.iter = 0;
+                return d->result.exitflag = -1; /* DAQP's EXIT_INFEASIBLE */
+            }
+            memset(a, 0, sizeof(double) * nz);
+            a[0] = 1.0;
+            d->blower[nz + i] = -INFINITY; /* holds within the tolerance: switched off */
+            continue;
+        }
         if (s->rows_scaled) continue;
-        /* rows to unit inf-norm, as hocbf.qp.fast.PreparedQP hands them to DAQP */
+        /* rows divided by their scale, as hocbf.qp.fast.PreparedQP hands them to DAQP */
         double sc = hocbf_row_scale(a, nz);
         for (int j = 0; j < nz; ++j) a[j] /= sc;
         d->blower[nz + i] = blower[nz + i] / sc;
