@@ -58,7 +58,8 @@ class SlackHOCBFFilter(SafetyFilter):
 
     A step is *relaxed* when the returned u violates some barrier's condition (9) by more
     than ``relax_tol``, measured like the QP verification: (c_i - a_i @ u) divided by
-    the row scale ||a_i||_inf, or 1 for a zero row (hocbf.qp.verify's measure). Default PRIMAL_TOL = 1e-6.
+    the row scale ||a_i||_inf, or 1 for a zero row (hocbf.qp.verify's measure). Default
+    PRIMAL_TOL = 1e-6.
 
     Args:
         system, bounds, solver, on_infeasible, compile, weight: see
