@@ -86,12 +86,13 @@ def fuzz_batch(rng, kind, N, nz, k):
         return H, f, A / scale[..., None], c / scale, lo, hi
 
 
-def numeric_step(H, f, A, c, lo, hi):
-    """PreparedQP as the filters' driver builds it: (trusted (N,), z (N, nz), lam (N, nz + k),
-    residual (N,) of the trusted points)."""
+def numeric_step(H, f, A, c, lo, hi, hessian=None):
+    """PreparedQP as the filters' driver builds it (``hessian``: the constant H, as a
+    filter's): (trusted (N,), z (N, nz), lam (N, nz + k), residual (N,) of the trusted
+    points)."""
     N, nz = f.shape
     k = c.shape[1]
-    prepared = PreparedQP(nz, k, scaled_rows=True)
+    prepared = PreparedQP(nz, k, scaled_rows=True, hessian=hessian)
     trusted, res = np.zeros(N, dtype=bool), np.full(N, np.nan)
     Z, lam = np.zeros((N, nz)), np.zeros((N, nz + k))
     for i in range(N):
@@ -144,9 +145,13 @@ def test_numeric_step_and_rollout_trust_the_same_answers():
             rollout_res, verified = rollout_verdict(*data, Z, lam)
             bad = np.flatnonzero(trusted != verified)
             assert bad.size == 0, (kind, nz, k, bad[:5], [d[bad[0]] for d in data])
-            if kind == "filter":  # the rollout's own Function: the constant H folded in
-                _, folded = rollout_verdict(*data, Z, lam, hessian=data[0][0])
-                np.testing.assert_array_equal(folded, verified)
+            if kind == "filter":  # the driver's and the rollout's own: the constant H folded in
+                hessian = data[0][0]
+                driver, Z_d, lam_d, res_d = numeric_step(*data, hessian=hessian)
+                _, folded = rollout_verdict(*data, Z_d, lam_d, hessian=hessian)
+                np.testing.assert_array_equal(driver, folded)
+                np.testing.assert_array_equal(driver, trusted)
+                np.testing.assert_array_equal(res_d[driver], res[driver])
             if kind == "nonfinite":
                 assert not trusted.any()
             np.testing.assert_array_equal(res[trusted], rollout_res[trusted])

@@ -47,7 +47,8 @@ class StepDriver:
         self, step: FilterStep, bounds: Any, settings: np.ndarray, solver: str, mode: CompileMode
     ) -> None:
         self.step, self.bounds, self.solver = step, bounds, solver
-        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True, compile=mode)
+        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True,
+                                   compile=mode, hessian=step.hessian)  # fmt: skip
         outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
         self.fn = CompiledFunction(step.function, mode, inputs=(None,) * 8 + (settings,),
                                    outputs=outputs)  # fmt: skip

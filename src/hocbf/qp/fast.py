@@ -48,6 +48,9 @@ class PreparedQP:
         scaled_rows: the caller writes every row at unit inf-norm (``a_i / s_i``, ``c_i / s_i``
             with qp.verify's scale); then no copy is scaled for DAQP.
         compile: how the verdict runs (:class:`~hocbf.core.compiled.CompileMode`).
+        hessian: (n, n) a constant H (a filter's weight), written into ``H`` once and never
+            changed: its products fold into the verdict, which is then exactly the
+            rollout's (``verdict_function(n, k, hessian)``); None: H is data.
 
     Attributes (write them in place, never rebind):
         H: (n, n), the identity unless changed.
@@ -66,6 +69,7 @@ class PreparedQP:
         row_names: tuple[str, ...] = (),
         scaled_rows: bool = False,
         compile: CompileMode | str = "vm",
+        hessian: np.ndarray | None = None,
     ) -> None:
         for name, value, least in (("n", n, 1), ("k", k, 0)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
@@ -92,14 +96,17 @@ class PreparedQP:
         self.A = a_flat.reshape(k, n)
         # DAQP's multipliers (box first) land here; the verdict reads them in place
         self._lam = np.zeros(n + k)
-        check = CompiledFunction(
-            _verdict_function(n, k),
-            compile=compile,
-            inputs=(self.H.reshape(-1), self.f, a_scaled, blower_scaled, self.bupper, None,
-                    self._lam[n:], self._lam[:n]),
-        )  # fmt: skip
+        key = None
+        if hessian is not None:
+            self.H[:] = hessian  # raises for a wrong shape
+            key = self.H.tobytes()
+        inputs = (self.f, a_scaled, blower_scaled, self.bupper, None, self._lam[n:],
+                  self._lam[:n])  # fmt: skip
+        if key is None:
+            inputs = (self.H.reshape(-1), *inputs)
+        check = CompiledFunction(_verdict_function(n, k, key), compile=compile, inputs=inputs)
         self._check = check
-        self._u = check.inputs[5]
+        self._u = check.inputs[-3]
         self._verdict, self._clipped = check.outputs
         self.residual = math.nan
         # DAQP copies sense into its own workspace, so one zero array serves every call.
@@ -210,18 +217,24 @@ def _prepare_function(n: int, k: int) -> ca.Function:
     return ca.Function("qp_prepare", [a_flat, lo], outputs)
 
 
-@functools.cache  # one per size: every prepared QP of that size shares its compiled code
-def _verdict_function(n: int, k: int) -> ca.Function:
-    """(H, f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x), every input a
+@functools.cache  # one per size (and H): prepared QPs alike share their compiled code
+def _verdict_function(n: int, k: int, hessian: bytes | None = None) -> ca.Function:
+    """([H,] f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x), every input a
     flat vector -> ([residual, verified], u clipped to the box):
     :func:`hocbf.qp.measure.verdict_function` (A row-major is its At column-major, H is
-    read as symmetric) and the clip."""
-    h_flat, f, a_flat = ca.SX.sym("H", n * n), ca.SX.sym("f", n), ca.SX.sym("A", n * k)
+    read as symmetric) and the clip. ``hessian``: a constant H (its bytes, row-major),
+    folded in; the H input is then left out."""
+    f, a_flat = ca.SX.sym("f", n), ca.SX.sym("A", n * k)
     lo, hi, u = ca.SX.sym("blower", n + k), ca.SX.sym("bupper", n + k), ca.SX.sym("u", n)
     lam_a, lam_x = ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n)
-    residual, verified = verdict_function(n, k)(
-        ca.reshape(h_flat, n, n), f, ca.reshape(a_flat, n, k), lo, hi, u, lam_a, lam_x
-    )
+    inputs = [f, a_flat, lo, hi, u, lam_a, lam_x]
+    args = [f, ca.reshape(a_flat, n, k), lo, hi, u, lam_a, lam_x]
+    if hessian is None:
+        h_flat = ca.SX.sym("H", n * n)
+        inputs, args = [h_flat, *inputs], [ca.reshape(h_flat, n, n), *args]
+        verdict = verdict_function(n, k)
+    else:
+        verdict = verdict_function(n, k, np.frombuffer(hessian).reshape(n, n))
+    residual, verified = verdict(*args)
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
-    inputs = [h_flat, f, a_flat, lo, hi, u, lam_a, lam_x]
     return ca.Function("qp_fast_verdict", inputs, [ca.vertcat(residual, verified), clipped])
