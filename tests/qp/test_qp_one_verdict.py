@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from hocbf.qp import PRIMAL_TOL, QP
+from hocbf.qp import PRIMAL_TOL, QP, QPStatus
 from hocbf.qp.fast import PreparedQP
 from hocbf.qp.measure import verdict_function
 from hocbf.qp.problem import drop_vacuous_rows, row_scales
@@ -86,10 +86,10 @@ def fuzz_batch(rng, kind, N, nz, k):
         return H, f, A / scale[..., None], c / scale, lo, hi
 
 
-def numeric_step(H, f, A, c, lo, hi, hessian=None):
+def numeric_step(H, f, A, c, lo, hi, hessian=None, statuses=None):
     """PreparedQP as the filters' driver builds it (``hessian``: the constant H, as a
     filter's): (trusted (N,), z (N, nz), lam (N, nz + k), residual (N,) of the trusted
-    points)."""
+    points); ``statuses``: a list that receives each QP's final status (``solve()``)."""
     N, nz = f.shape
     k = c.shape[1]
     prepared = PreparedQP(nz, k, scaled_rows=True, hessian=hessian)
@@ -106,6 +106,8 @@ def numeric_step(H, f, A, c, lo, hi, hessian=None):
         if trusted[i]:
             res[i] = prepared.residual
         Z[i], lam[i] = prepared._u, prepared._lam  # DAQP's point and multipliers
+        if statuses is not None:
+            statuses.append(prepared.solve().status)
     return trusted, Z, lam, res
 
 
@@ -152,8 +154,11 @@ def test_numeric_step_and_rollout_trust_the_same_answers():
                 np.testing.assert_array_equal(driver, folded)
                 np.testing.assert_array_equal(driver, trusted)
                 np.testing.assert_array_equal(res_d[driver], res[driver])
-            if kind == "nonfinite":
+            if kind == "nonfinite":  # never trusted, and never OPTIMAL after verify either
                 assert not trusted.any()
+                statuses = []
+                numeric_step(*data, statuses=statuses)
+                assert QPStatus.OPTIMAL not in statuses
             np.testing.assert_array_equal(res[trusted], rollout_res[trusted])
             # the NumPy reference measure agrees with the trusted residuals (every 7th)
             for i in np.flatnonzero(trusted)[::7]:
@@ -213,7 +218,11 @@ def _one(case):
 )
 def test_qps_the_rules_disagreed_on(case, trusted):
     data = _one(case)
-    got, Z, lam, res = numeric_step(*data)
+    statuses = []
+    got, Z, lam, res = numeric_step(*data, statuses=statuses)
+    # an answer the verdict does not trust goes to verify (in the rollout: by handing the
+    # step back), which accepts DAQP's point here on its residual
+    assert statuses == [QPStatus.OPTIMAL]
     rollout_res, verified = rollout_verdict(*data, Z, lam)
     assert got[0] == verified[0] == trusted
     ref = numpy_residual(*(d[0] for d in data), Z[0])
