@@ -45,20 +45,20 @@ class PreparedQP:
         n: number of inputs.
         k: number of general rows (>= 0).
         row_names: k labels, for messages.
-        scaled_rows: the caller writes every row at unit inf-norm (``a_i / s_i``, ``c_i / s_i``
-            with qp.verify's scale); then no copy is scaled for DAQP.
+        scaled_rows: the caller writes every row divided by its scale (``a_i / s_i``,
+            ``c_i / s_i``, :func:`hocbf.qp.problem.row_scales`); then no copy is scaled.
         compile: how the verdict runs (:class:`~hocbf.core.compiled.CompileMode`).
         hessian: (n, n) a constant H (a filter's weight), written into ``H`` once and never
             changed: its products fold into the verdict, which is then exactly the
             rollout's (``verdict_function(n, k, hessian)``); None: H is data.
 
     Attributes (write them in place, never rebind):
-        H: (n, n), the identity unless changed.
+        H: (n, n), the identity unless changed; symmetric (the QP contract: the verdict
+            reads its transpose).
         f: (n,) linear term (``-u_nom`` for the safety filters).
         A: (k, n) rows, C-contiguous.
         blower: (n + k,) ``[lower; c]``.
         bupper: (n + k,) ``[upper; +inf...]``.
-        H is read as symmetric (the QP contract); the verdict uses its transpose.
         residual: :func:`hocbf.qp.residual` of the last point :meth:`solve_point` accepted.
     """
 

@@ -5,9 +5,10 @@
 divided by it already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
 :class:`hocbf.qp.fast.PreparedQP`); the scale of such a row is exactly 1, so there the
 measure needs no further scaling. This
-module is its one symbolic form, used by the fast single step (:mod:`hocbf.qp.fast`) and
-inside the compiled rollout's step (:mod:`hocbf.sim.compiled_step`), where it and the KKT
-check give one verdict per step from the QP data -- independently of what the solver
+module is its one symbolic form: :func:`verdict_function` (the data check, the residual
+and the KKT check) is the one rule by which DAQP's answer is trusted, in the numeric step
+(:class:`hocbf.qp.fast.PreparedQP`) and inside the compiled rollout's step
+(:mod:`hocbf.sim.compiled_step`), from the QP data -- independently of what the solver
 claimed.
 
 Layout (DAQP's): z (nz,), ``A`` (k, nz) given as ``At`` (nz, k), ``blower = [lower; c]``,
