@@ -228,3 +228,16 @@ def test_qps_the_rules_disagreed_on(case, trusted):
     ref = numpy_residual(*(d[0] for d in data), Z[0])
     assert ref == pytest.approx(rollout_res[0], abs=1e-15 * _size(data, Z, 0))
     assert (ref <= PRIMAL_TOL) or not trusted
+
+
+def test_the_c_runtime_states_the_same_constants():
+    # hocbf_row_scale and hocbf_residual (C) read these; one constant each with Python's
+    import re
+    from importlib import resources
+
+    from hocbf.qp.problem import ROW_NORM_FLOOR
+
+    header = resources.files("hocbf.runtime").joinpath("step_outcome.h").read_text()
+    for name, value in (("HOCBF_ROW_NORM_FLOOR", ROW_NORM_FLOOR), ("HOCBF_PRIMAL_TOL", PRIMAL_TOL)):
+        found = re.search(rf"#define {name} (\S+)", header)
+        assert found is not None and float(found.group(1)) == value, name

@@ -22,9 +22,14 @@
 #define HOCBF_UPDATE_ALL (UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense)
 #endif
 
-HOCBF_API double hocbf_row_scale(const double *a, int nz) {
+static double row_norm(const double *a, int nz) { /* ||a||_inf, NaN entries left out */
     double s = 0.0;
     for (int j = 0; j < nz; ++j) s = fabs(a[j]) > s ? fabs(a[j]) : s;
+    return s;
+}
+
+HOCBF_API double hocbf_row_scale(const double *a, int nz) {
+    double s = row_norm(a, nz);
     return s >= HOCBF_ROW_NORM_FLOOR ? s : 1.0;
 }
 
@@ -186,9 +191,7 @@ HOCBF_API int hocbf_cold_solve(hocbf_solver *s, const double *At, const double *
             if (zero) a[0] = 1.0;
             continue;
         }
-        double norm = 0.0;
-        for (int j = 0; j < nz; ++j) norm = fabs(a[j]) > norm ? fabs(a[j]) : norm;
-        if (norm < HOCBF_ROW_NORM_FLOOR && blower[nz + i] > -INFINITY) {
+        if (row_norm(a, nz) < HOCBF_ROW_NORM_FLOOR && blower[nz + i] > -INFINITY) {
             /* a zero row is the constant 0 >= c (scale 1): decided here, as DAQP's set-up
              * (Python's daqp.solve) decides it; its update path called 0 >= 1e-5 feasible */
             if (blower[nz + i] > d->settings.primal_tol) {
