@@ -1,8 +1,9 @@
 """The numeric driver of a filter's step Function: one control step on fixed buffers.
 
 The step Function (C code or CasADi's VM) writes the QP straight into a
-:class:`~hocbf.qp.fast.PreparedQP`; DAQP solves it and a compiled residual checks the
-point. Every outcome but a verified optimum goes through :func:`hocbf.qp.solve.verify`
+:class:`~hocbf.qp.fast.PreparedQP`; DAQP solves it and the verdict of
+:mod:`hocbf.qp.measure` (the rollout's: data check, residual, KKT) decides whether its
+answer is trusted. Every other outcome goes through :func:`hocbf.qp.solve.verify`
 (certificates) and :func:`interpret` (policy and fallback), exactly as ``solve_qp``.
 Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
 """
@@ -46,7 +47,8 @@ class StepDriver:
         self, step: FilterStep, bounds: Any, settings: np.ndarray, solver: str, mode: CompileMode
     ) -> None:
         self.step, self.bounds, self.solver = step, bounds, solver
-        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True, compile=mode)
+        qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True,
+                                   compile=mode, hessian=step.hessian)  # fmt: skip
         outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
         self.fn = CompiledFunction(step.function, mode, inputs=(None,) * 8 + (settings,),
                                    outputs=outputs)  # fmt: skip

@@ -17,8 +17,7 @@ from both sides, each side checked in the QP's own data and scale:
 The weights come from the dual of the least-violation LP, solved with HiGHS twice: with
 the rows at unit inf-norm, and with the columns equilibrated as well (another scale, in
 which an entry HiGHS dropped in the first is of order one). Rows that are exactly zero
-are constants (violation ``c_i / ROW_NORM_FLOOR``) and never reach HiGHS, whose
-right-hand sides beyond 1e20 would read as infinite.
+are constants (violation ``c_i``: their scale is 1) and never reach HiGHS.
 
 Round-off rule (the one promise that is not exact): a column's combined coefficient
 ``(y'A~)_j`` counts as zero when it is within ``GAMMA * sum_i y_i |A~_ij|`` of zero, the

@@ -1,12 +1,14 @@
 """The violation measure and the KKT check of hocbf.qp, stated once with CasADi.
 
-:mod:`hocbf.qp.verify` defines the measure in NumPy for any QP (rows scaled by
-``s_i = max(||a_i||_inf, ROW_NORM_FLOOR)``). Compiled code states the rows at unit
-inf-norm already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
-:class:`hocbf.qp.fast.PreparedQP`), so there the measure needs no further scaling. This
-module is its one symbolic form, used by the fast single step (:mod:`hocbf.qp.fast`) and
-inside the compiled rollout's step (:mod:`hocbf.sim.compiled_step`), where it and the KKT
-check give one verdict per step from the QP data -- independently of what the solver
+:mod:`hocbf.qp.verify` defines the measure in NumPy for any QP (rows divided by their
+:func:`row_scale`, ``||a_i||_inf``, or 1 for a zero row). Compiled code states the rows
+divided by it already (``a_i / s_i``, ``c_i / s_i``: the filters' step Functions and
+:class:`hocbf.qp.fast.PreparedQP`); the scale of such a row is exactly 1, so there the
+measure needs no further scaling. This
+module is its one symbolic form: :func:`verdict_function` (the data check, the residual
+and the KKT check) is the one rule by which DAQP's answer is trusted, in the numeric step
+(:class:`hocbf.qp.fast.PreparedQP`) and inside the compiled rollout's step
+(:mod:`hocbf.sim.compiled_step`), from the QP data -- independently of what the solver
 claimed.
 
 Layout (DAQP's): z (nz,), ``A`` (k, nz) given as ``At`` (nz, k), ``blower = [lower; c]``,
@@ -43,17 +45,19 @@ def finite(*exprs: Any) -> Any:
     return ca.fabs(ca.sum1(ca.vertcat(*parts))) < ca.inf
 
 
-def _row_scale(A: ca.SX, i: int) -> ca.SX:
-    """qp.problem.row_scales of row i of ``A``: ``max(||a_i||_inf, ROW_NORM_FLOOR)``."""
-    return ca.fmax(ROW_NORM_FLOOR, ca.mmax(ca.fabs(A[i, :])))
+def row_scale(a: ca.SX) -> ca.SX:
+    """The scale of a row a (1, nz) or (nz,): ``||a||_inf`` where that is at least
+    ROW_NORM_FLOOR, else 1 -- :func:`hocbf.qp.problem.row_scales` (NumPy) and
+    ``hocbf_row_scale`` (C) in CasADi. Exactly 1 for a row at unit inf-norm."""
+    norm = ca.mmax(ca.fabs(a))
+    return ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
 
 
 def unit_rows(A: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Rows of ``A`` (k, nz) and ``c`` (k,) divided by qp.verify's scale
-    (:func:`_row_scale`)."""
+    """Rows of ``A`` (k, nz) and ``c`` (k,) divided by their :func:`row_scale`."""
     rows, rhs = [], []
     for i in range(A.shape[0]):
-        scale = _row_scale(A, i)
+        scale = row_scale(A[i, :])
         rows.append(A[i, :] / scale)
         rhs.append(c[i] / scale)
     if not rows:
@@ -163,5 +167,5 @@ def row_violation(A: ca.SX, c: ca.SX, z: ca.SX) -> ca.SX:
     switched-off rows give -inf, so they never count)."""
     worst = ca.SX(0.0)
     for i in range(A.shape[0]):
-        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / _row_scale(A, i))
+        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / row_scale(A[i, :]))
     return worst

@@ -22,10 +22,15 @@
 #define HOCBF_UPDATE_ALL (UPDATE_Rinv | UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense)
 #endif
 
-HOCBF_API double hocbf_row_scale(const double *a, int nz) {
-    double s = HOCBF_ROW_NORM_FLOOR;
+static double row_norm(const double *a, int nz) { /* ||a||_inf, NaN entries left out */
+    double s = 0.0;
     for (int j = 0; j < nz; ++j) s = fabs(a[j]) > s ? fabs(a[j]) : s;
     return s;
+}
+
+HOCBF_API double hocbf_row_scale(const double *a, int nz) {
+    double s = row_norm(a, nz);
+    return s >= HOCBF_ROW_NORM_FLOOR ? s : 1.0;
 }
 
 HOCBF_API double hocbf_residual(int nz, int k, const double *At, const double *blower,
@@ -179,8 +184,20 @@ HOCBF_API int hocbf_cold_solve(hocbf_solver *s, const double *At, const double *
             if (zero) a[0] = 1.0;
             continue;
         }
+        if (row_norm(a, nz) < HOCBF_ROW_NORM_FLOOR && blower[nz + i] > -INFINITY) {
+            /* a zero row is the constant 0 >= c (scale 1): decided here, as DAQP's set-up
+             * (Python's daqp.solve) decides it; its update path called 0 >= 1e-5 feasible */
+            if (blower[nz + i] > d->settings.primal_tol) {
+                d->result.iter = 0;
+                return d->result.exitflag = -1; /* DAQP's EXIT_INFEASIBLE */
+            }
+            memset(a, 0, sizeof(double) * nz);
+            a[0] = 1.0;
+            d->blower[nz + i] = -INFINITY; /* holds within the tolerance: switched off */
+            continue;
+        }
         if (s->rows_scaled) continue;
-        /* rows to unit inf-norm, as hocbf.qp.fast.PreparedQP hands them to DAQP */
+        /* rows divided by their scale, as hocbf.qp.fast.PreparedQP hands them to DAQP */
         double sc = hocbf_row_scale(a, nz);
         for (int j = 0; j < nz; ++j) a[j] /= sc;
         d->blower[nz + i] = blower[nz + i] / sc;
