@@ -195,10 +195,30 @@ def _options(bar: EnergyBarrier) -> str:
 
 
 class _ClosedFormRow:
-    """The b_D HOCBF with its row (a, c) replaced by the closed forms; all else delegated."""
+    """The b_D HOCBF with its row (a, c) replaced by the closed forms; all else delegated.
 
-    def __init__(self, energy: HOCBF, a_expr: ca.SX, c_expr: ca.SX) -> None:
-        self._energy, self.a_expr, self.c_expr = energy, a_expr, c_expr
+    ``c_open`` is c with b_D as the free symbol ``beta``, and ``lie`` differentiates an
+    expression of (x, beta) by the chain rule with b_D's known derivatives: differentiating
+    q'^T M(q) q' through the rigid-body terms was 60 % of QP (55)'s graph on a 7-DOF arm.
+    """
+
+    def __init__(self, energy: HOCBF, a_expr: ca.SX, c_open: ca.SX, beta: ca.SX,
+                 Lf_bD: ca.SX) -> None:  # fmt: skip
+        self._energy, self.a_expr, self.c_open, self.beta = energy, a_expr, c_open, beta
+        self.c_expr = self.close(c_open)
+        self._Lf_bD, self._Lg_bD = Lf_bD, a_expr.T  # L_g b_D = -q'^T B = a^T
+
+    def close(self, expr: ca.SX) -> ca.SX:
+        """``expr`` with beta replaced by b_D(x)."""
+        return ca.substitute(expr, self.beta, self._energy.b_expr)
+
+    def lie(self, expr: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(L_f, L_g (1, q)) of a scalar ``expr`` of (t, x, p, beta), closed in b_D."""
+        d_beta = ca.jacobian(expr, self.beta)
+        system = self._energy.system
+        Lf = self._energy.lie_f(expr) + d_beta * self._Lf_bD
+        Lg = system.lie_g(expr) + d_beta * self._Lg_bD
+        return self.close(Lf), self.close(Lg)
 
     def __getattr__(self, name: str):
         return getattr(self._energy, name)
@@ -214,8 +234,9 @@ def _closed_form(energy: HOCBF, barrier: HOCBF, alpha_e: float | ca.SX) -> _Clos
                          ca.vertcat(energy.t, energy.p))  # fmt: skip
     Lf_bD = alpha_e * Lf_b + ca.dot(qd, system.G_expr + system.D_expr)
     a = -ca.mtimes(system.B_expr.T, qd)
-    c = -(Lf_bD + energy.delta[0] * energy.alphas[0](energy.b_expr))
-    return _ClosedFormRow(energy, a, c)
+    beta = ca.SX.sym(f"{energy.name}_b_D")
+    c_open = -(Lf_bD + energy.delta[0] * energy.alphas[0](beta))
+    return _ClosedFormRow(energy, a, c_open, beta, Lf_bD)
 
 
 def _check_structure(system: EulerLagrangeSystem, samples: np.ndarray) -> None:

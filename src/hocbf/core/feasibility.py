@@ -65,9 +65,12 @@ class FeasibilityConstraint:
         self.lower_rate = ca.SX.sym("u_min_dot", q)
         self.upper_rate = ca.SX.sym("u_max_dot", q)
         a = source.a_expr
+        # a source that knows some of its own derivatives (the closed-form energy row)
+        # states c in an open symbol and differentiates b_F by the chain rule
+        c = getattr(source, "c_open", source.c_expr)
         reach = 0
         reach_rate = 0
-        upper_branch = upper_branch_expr(a, source.c_expr, self.lower, self.upper)
+        upper_branch = upper_branch_expr(a, c, self.lower, self.upper)
         for i in range(q):
             up = upper_branch[i]
             reach += a[i] * ca.if_else(up, self.upper[i], self.lower[i])
@@ -76,11 +79,16 @@ class FeasibilityConstraint:
             reach = smooth_reach(a, self.lower, self.upper, self.smooth_eps)
             reach_rate = smooth_reach(a, self.lower_rate, self.upper_rate, self.smooth_eps)
         sign = 1.0 if self.form is FeasibilityForm.EQ18 else -1.0
-        self.b_F_expr = -source.c_expr + sign * reach
-        self.Lf_b_F_expr = source.lie_f(self.b_F_expr)
-        self.Lg_b_F_expr = system.lie_g(self.b_F_expr).T
+        b_F = -c + sign * reach
         # d/dt through the bounds: the branch choice is frozen, the bound values move.
-        self.dt_b_F_expr = sign * reach_rate
+        dt_b_F = sign * reach_rate
+        if hasattr(source, "c_open"):
+            self.b_F_expr, self.dt_b_F_expr = source.close(b_F), source.close(dt_b_F)
+            self.Lf_b_F_expr, Lg = source.lie(b_F)
+        else:
+            self.b_F_expr, self.dt_b_F_expr = b_F, dt_b_F
+            self.Lf_b_F_expr, Lg = source.lie_f(b_F), system.lie_g(b_F)
+        self.Lg_b_F_expr = Lg.T
         self._sign = sign
         self.tied_expr = tied_expr(a, source.c_expr, self.lower, self.upper)
 
