@@ -17,11 +17,12 @@ from hocbf.robots.barriers import (
     velocity_limit_barriers,
 )
 from hocbf.robots.limits import limit_barriers
-from hocbf.robots.manipulator import CoriolisForm, Manipulator
+from hocbf.robots.manipulator import CoriolisForm, Dynamics, Manipulator
 
 __all__ = [
     "Capsule",
     "CoriolisForm",
+    "Dynamics",
     "Manipulator",
     "Point",
     "halfspace_barriers",

@@ -42,6 +42,13 @@ class CoriolisForm(enum.Enum):
     CHRISTOFFEL = "christoffel"  # Christoffel symbols of M (for comparison)
 
 
+class Dynamics(enum.Enum):
+    """Which rigid-body backend a URDF robot's M, G and C q' come from (equal to round-off)."""
+
+    TREE = "tree"  # hocbf.robots.rigid_body on the reduced tree (fewer SX operations)
+    ADAM = "adam"  # adam-robotics' KinDynComputations (extra hocbf[urdf])
+
+
 def _kindyn(urdf: str, joints: list[str], gravity: np.ndarray) -> Any:
     try:
         from adam.casadi import KinDynComputations
@@ -206,6 +213,7 @@ class Manipulator:
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         frames: Sequence[str] | None = None,
         coriolis: CoriolisForm | str = CoriolisForm.JACOBIAN,
+        dynamics: Dynamics | str = Dynamics.TREE,
     ) -> Manipulator:
         """Read a URDF (a path or the URDF text) into a :class:`Manipulator`.
 
@@ -219,7 +227,12 @@ class Manipulator:
                 allows every link. Unknown names raise here, not at first use.
             coriolis: a :class:`CoriolisForm` (or its value): ``"jacobian"`` (default) or
                 ``"christoffel"``.
+            dynamics: a :class:`Dynamics` (or its value): ``"tree"`` (default), hocbf's
+                composite-rigid-body and Newton-Euler terms on the reduced tree, or
+                ``"adam"``, adam-robotics' (the same values to round-off, in about a
+                quarter more SX operations; docs/robots.md).
         """
+        backend = parse_option(Dynamics, dynamics, "dynamics")
         text, root = read_urdf(path)
         infos = joint_infos(root)
         chosen = select_joints(infos, None if joints is None else list(joints))
@@ -236,7 +249,12 @@ class Manipulator:
                 raise ModelParameterError(
                     f"frames {unknown[:10]} are not links of the URDF: {links[:20]}"
                 )
-        kd = _kindyn(placement.urdf, names, g)
+        if backend is Dynamics.TREE:
+            from hocbf.robots.urdf_hinges import hinge_tree
+
+            kd = hinge_tree(placement.urdf, names, g)
+        else:
+            kd = _kindyn(placement.urdf, names, g)
         return cls(
             kd,
             chosen,
