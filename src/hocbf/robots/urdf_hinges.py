@@ -39,11 +39,20 @@ def hinge_tree(reduced_urdf: str, joints: list[str], gravity: np.ndarray) -> Hin
     where = {root: 0}
     for j in order:  # parents first
         hinge = Hinge(np.array(j.axis, dtype=float), np.zeros(3), index[j.name])
-        pose = (np.array(j.xyz, dtype=float), rotation(j.rpy))
+        pose = (np.array(j.xyz, dtype=float), _snapped(rotation(j.rpy)))
         bodies.append(_body(j.child, where[j.parent], *pose, inertials[j.child], (hinge,)))
         where[j.child] = len(bodies) - 1
     frames = {b.name: (k, np.zeros(3), np.eye(3)) for k, b in enumerate(bodies)}
     return HingeTree(bodies, len(joints), np.asarray(gravity, float), np.zeros(len(joints)), frames)
+
+
+def _snapped(R: np.ndarray) -> np.ndarray:
+    """R with entries within 1e-15 of 0 or +-1 made exact: rpy = pi/2 (the usual URDF
+    quarter turn) gives cos = 6e-17, a product the SX graph then carries everywhere."""
+    out = R.copy()
+    for target in (-1.0, 0.0, 1.0):
+        out[np.abs(R - target) < 1e-15] = target
+    return out
 
 
 def _placement(j: ET.Element) -> JointInfo:
