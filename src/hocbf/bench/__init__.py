@@ -35,8 +35,9 @@ TARGETS = (
     ("arm2", "type2", "median_us", 15.0),
     ("arm2", "type2", "p99_us", 40.0),
 )
-# Issue 10: the arm's QP (55) step at most this many times the bare daqp.solve call.
+# Issues 10 and 22: the arm's QP (55) step at most these many times the bare daqp.solve.
 DAQP_RATIO_TARGET = 1.5
+DAQP_RATIO_TARGET_22 = 1.2
 
 
 def run_bench(
@@ -70,6 +71,7 @@ def run_bench(
     result["targets"] += robust_targets(result["cases"])
     result["export"] = _export_row(problems["arm1"], quick)
     result["robots"] = robots.panda_rows(100 if quick else 3000)
+    result["targets"] += _robot_targets(result["robots"])
     result["type2_overlap"] = studies.type2_overlap_steps(100 if quick else 2000)
     result["targets"] += _overlap_targets(result["type2_overlap"])
     result["rollout"] = studies.rollout_per_step(0.2 if quick else 8.0)  # case 1: 8 s
@@ -106,12 +108,30 @@ def _daqp_ratio_target(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     raw = by.get(("arm1", "feasibility", "daqp.solve only"))
     if step is None or raw is None:
         return []
-    limit = DAQP_RATIO_TARGET * raw["median_us"]
     return [{
-        "case": f"arm1 feasibility hocbf <= {DAQP_RATIO_TARGET}x daqp.solve",
-        "statistic": "median_us", "value_us": step["median_us"], "limit_us": limit,
-        "met": bool(step["median_us"] <= limit),
-    }]  # fmt: skip
+        "case": f"arm1 feasibility hocbf <= {ratio}x daqp.solve",
+        "statistic": "median_us", "value_us": step["median_us"],
+        "limit_us": ratio * raw["median_us"],
+        "met": bool(step["median_us"] <= ratio * raw["median_us"]),
+    } for ratio in (DAQP_RATIO_TARGET, DAQP_RATIO_TARGET_22)]  # fmt: skip
+
+
+def _robot_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Issue 22: the Panda's QP (55) at most 1.4x daqp.solve and 2 us exported."""
+    out = []
+    for r in rows:
+        if "daqp_ratio_target" not in r:
+            continue
+        limit = r["daqp_ratio_target"] * r["daqp_median_us"]
+        out.append({"case": f"panda7 QP (55) <= {r['daqp_ratio_target']}x daqp.solve",
+                    "statistic": "median_us", "value_us": r["median_us"], "limit_us": limit,
+                    "met": r["daqp_ratio_met"]})  # fmt: skip
+        ex = r.get("export", {})
+        if "export_median_ns" in ex:
+            out.append({"case": "panda7 QP (55) exported C step", "statistic": "median_us",
+                        "value_us": ex["export_median_ns"] / 1e3,
+                        "limit_us": ex["target_ns"] / 1e3, "met": ex["met"]})  # fmt: skip
+    return out
 
 
 def _overlap_targets(row: dict[str, Any]) -> list[dict[str, Any]]:

@@ -71,7 +71,19 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             f"robot {r['robot']} {r['filter']}: median {r['median_us']:.1f} us (target "
             f"{r['target_us']:.0f}), p99 {r['p99_us']:.1f} us, build {r['build_s']:.2f} s, "
             f"compile {r['compile_s']:.1f} s, {r['instructions']} SX instructions: {verdict}\n"
+            f"  {r['daqp_ratio']:.2f}x daqp.solve ({r['daqp_median_us']:.1f} us) on the same QPs"
         )
+        if "daqp_ratio_target" in r:
+            ok = "met" if r["daqp_ratio_met"] else "MISSED"
+            w(f" (target {r['daqp_ratio_target']}x: {ok})")
+        ex = r.get("export")
+        if ex is not None and "error" in ex:
+            w(f"; exported C: FAILED ({ex['error']})")
+        elif ex is not None:
+            ok = "met" if ex["met"] else "MISSED"
+            w(f"; exported C median {ex['export_median_ns'] / 1e3:.2f} us (target "
+              f"{ex['target_ns'] / 1e3:.0f} us: {ok})")  # fmt: skip
+        w("\n")
     w("\nclosed loop (arm, case 1):\n")
     for r in result["rollout"]:
         extra = f", filter median {r['filter_median_us']:.1f} us" if "filter_median_us" in r else ""
