@@ -140,27 +140,35 @@ class HingeTree:
         """Per body: mass, world centre of mass c (3, 1), world inertia about c (3, 3)."""
         out = []
         for body, (R, p) in zip(self.bodies, poses, strict=True):
-            Rc = ca.mtimes(R, ca.DM(body.com_R))
-            Ic = ca.mtimes([Rc, ca.DM(np.diag(body.inertia)), Rc.T])
-            out.append((body.mass, p + ca.mtimes(R, ca.DM(body.com)), Ic))
+            Rc = np.asarray(body.com_R, dtype=float)
+            local = Rc @ np.diag(body.inertia) @ Rc.T  # constant, in the body frame
+            out.append((body.mass, p + ca.mtimes(R, ca.DM(body.com)), _rotated(R, local)))
         return out
 
     # -- dynamics ---------------------------------------------------------------------
     def mass_matrix(self, q: ca.SX) -> ca.SX:
-        """M(q) (n, n), armature included, by the composite-rigid-body algorithm."""
+        """M(q) (n, n), armature included, by the composite-rigid-body algorithm.
+
+        A composite is kept as (mass, first moment h = m c, rotational inertia J about the
+        world origin), 10 numbers instead of a 6x6 matrix, so sums and products with a
+        motion subspace S = (a, v) cost a third: I^c S = (J a + h x v, m v - h x a).
+        """
         poses, subspaces = self._poses(q)
-        composite = [_spatial_inertia(m, c, Ic) for m, c, Ic in self._inertias(poses)]
+        composite = [(m, m * c, _about_origin(m, c, Ic)) for m, c, Ic in self._inertias(poses)]
         for i in reversed(range(len(self.bodies))):
             parent = self.bodies[i].parent
             if parent >= 0:
-                composite[parent] = composite[parent] + composite[i]
+                (mp, hp, Jp), (mi, hi, Ji) = composite[parent], composite[i]
+                composite[parent] = (mp + mi, hp + hi, Jp + Ji)
         M = ca.SX.zeros(self.n_dof, self.n_dof)
         chain = self._supports(subspaces)
         for i, own in enumerate(subspaces):
+            m, h, J = composite[i]
             for j, S in own:
-                F = ca.mtimes(composite[i], S)
+                a, v = S[:3], S[3:]
+                top, bottom = ca.mtimes(J, a) + ca.cross(h, v), m * v - ca.cross(h, a)
                 for k, Sk in chain[i]:  # joints that move body i: its own and its ancestors'
-                    M[k, j] = M[j, k] = ca.dot(Sk, F)
+                    M[k, j] = M[j, k] = ca.dot(Sk[:3], top) + ca.dot(Sk[3:], bottom)
         for j in range(self.n_dof):
             M[j, j] += self.armature[j]
         return M
@@ -212,17 +220,30 @@ class HingeTree:
         return tau
 
 
+def _symmetric(entries: dict[tuple[int, int], ca.SX]) -> ca.SX:
+    """The symmetric (3, 3) SX with the given upper-triangle entries (each computed once)."""
+    out = ca.SX.zeros(3, 3)
+    for (i, j), value in entries.items():
+        out[i, j] = out[j, i] = value
+    return out
+
+
+def _rotated(R: ca.SX, local: np.ndarray) -> ca.SX:
+    """R local R^T for a constant symmetric ``local``: six entries, not nine."""
+    T = ca.mtimes(R, ca.DM(local))
+    return _symmetric({(i, j): ca.dot(T[i, :], R[j, :]) for i in range(3) for j in range(i, 3)})
+
+
+def _about_origin(m: float, c: ca.SX, Ic: ca.SX) -> ca.SX:
+    """The rotational inertia about the world origin: I_c + m (|c|^2 1 - c c^T)."""
+    cc = ca.dot(c, c)
+    return _symmetric({(i, j): Ic[i, j] + m * ((cc if i == j else 0) - c[i] * c[j])
+                       for i in range(3) for j in range(i, 3)})  # fmt: skip
+
+
 def _skew(v: ca.SX) -> ca.SX:
     return ca.vertcat(
         ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0)
-    )
-
-
-def _spatial_inertia(m: float, c: ca.SX, Ic: ca.SX) -> ca.SX:
-    """The 6x6 spatial inertia at the world origin of a body (mass m, COM c, I about c)."""
-    X = _skew(c)
-    return ca.vertcat(
-        ca.horzcat(Ic - m * ca.mtimes(X, X), m * X), ca.horzcat(-m * X, m * ca.SX.eye(3))
     )
 
 
