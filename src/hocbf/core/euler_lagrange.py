@@ -17,7 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hocbf.core.symbolic import as_vector, check_shape, to_sx
+from hocbf.core.symbolic import as_vector, check_shape, is_structurally_zero, to_sx
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import DimensionError, ModelParameterError
 
@@ -184,6 +184,18 @@ class EulerLagrangeSystem(ControlAffineSystem):
             [self.x],
             [self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr],
         )
+
+    def lie_g(self, expr: ca.SX) -> ca.SX:
+        """L_g of a scalar expression: (d expr / dq') M^{-1} B, shape (1, n_u).
+
+        One solve with M's LDL^T factor (its nodes are those of f and g, merged by the
+        step's cse) instead of the product with all n_u columns of M^{-1} B.
+        """
+        n = self.n_dof
+        grad = ca.jacobian(expr, self.x)[:, n:]
+        if is_structurally_zero(grad):
+            return ca.SX(1, self.n_controls)
+        return ca.mtimes(ldl_solve(self.M_expr, grad.T).T, self.B_expr)
 
     @classmethod
     def from_kinetic_energy(
