@@ -60,6 +60,9 @@ class StepDriver:
         self.varying = bounds.is_time_varying
         if not self.varying:
             self._write_bounds(0.0)
+        # read at every step: looked up once here
+        self._daqp = solver == "daqp"
+        self._x_shape, self._u_shape = self.x.shape, self.u_nom.shape
 
     @property
     def compiled(self) -> bool:
@@ -76,8 +79,15 @@ class StepDriver:
         or infinite x or u_nom (the step's finite flag covers them, so the check costs
         nothing on a finite step).
         """
-        _write(self.x, x, "x")
-        _write(self.u_nom, u_nom, "u_nom")
+        # the fast path only for float64 arrays: a complex one would lose its imaginary part
+        if x.__class__ is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
+            self.x[:] = x
+        else:
+            self.x[:] = as_vector(x, self._x_shape[0], "x")
+        if u_nom.__class__ is np.ndarray and u_nom.dtype is _F64 and u_nom.shape == self._u_shape:
+            self.u_nom[:] = u_nom
+        else:
+            self.u_nom[:] = as_vector(u_nom, self._u_shape[0], "u_nom")
         self.t[0] = t
         if self.varying:
             self._write_bounds(t)
@@ -106,11 +116,11 @@ class StepDriver:
         diag = self.diag.copy()
         if finite < 0.5:
             z, status, common = self._non_finite()
-        elif self.mode[0] < 0.5:
+        elif self.mode.item() < 0.5:
             z = np.zeros(self.step.nz)
             z[: self.step.q] = self.u_pass
             status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
-        elif self.solver == "daqp" and (z := self.qp.solve_point()) is not None:
+        elif self._daqp and (z := self.qp.solve_point()) is not None:
             status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
         else:
             z, status, common = self._unsolved(policy)
@@ -121,7 +131,7 @@ class StepDriver:
             self.post.inputs[-1][:] = z
             self.post.evaluate()
             post = self.post.outputs[0].copy()
-        q = self.step.q
+        q = self._u_shape[0]
         u = z if z.shape[0] == q else z[:q].copy()
         return FilterResult.deferred(u, status, partial(self._info, diag, common, post))
 
@@ -218,11 +228,3 @@ def unconstrained_in_box(qp: QP) -> np.ndarray:
         z = np.zeros(qp.n)
     z = np.where(np.isfinite(z), z, 0.0)
     return np.clip(z, qp.lower, qp.upper)
-
-
-def _write(buffer: np.ndarray, value: Any, what: str) -> None:
-    # the fast path only for float64 arrays: a complex one would lose its imaginary part
-    if value.__class__ is np.ndarray and value.dtype is _F64 and value.shape == buffer.shape:
-        buffer[:] = value
-    else:
-        buffer[:] = as_vector(value, buffer.shape[0], what)
