@@ -242,3 +242,19 @@ def test_alpha_e_function_needs_a_parameterised_barrier_and_a_number_otherwise_p
         EnergyBarrier(POSITION, alpha_e=0.0)
     with pytest.raises(TypeError, match="number > 0 or a function"):
         EnergyBarrier(POSITION, alpha_e="2")
+
+
+def test_closed_form_differentiates_b_F_by_the_chain_rule_not_through_m():
+    # L_f b_F, L_g b_F of the closed form use b_D's known derivatives: smaller than automatic
+    # differentiation of the same b_F expression, which goes through q'^T M(q) q'
+    cf = EnergyBarrier(G_POSITION, 1.7, Linear(1.5), closed_form=True)
+    f, s = cf.feasibility, GRAVITY_SYSTEM
+    ins = [s.x, f.source.delta, f.lower, f.upper]
+    chain = ca.Function("c", ins, [f.b_F_expr, f.Lf_b_F_expr, f.Lg_b_F_expr], {"cse": True})
+    ad_terms = [f.b_F_expr, s.lie_f(f.b_F_expr), s.lie_g(f.b_F_expr).T]
+    ad = ca.Function("a", ins, ad_terms, {"cse": True})
+    assert chain.n_instructions() < 0.9 * ad.n_instructions()  # 801 against 1000
+    x = np.random.default_rng(3).uniform(-2, 2, 6)
+    lo, hi = -np.array([5.0, 4.0, 3.0]), np.array([5.0, 4.0, 3.0])
+    for want, got in zip(ad(x, 0.7, lo, hi), chain(x, 0.7, lo, hi), strict=True):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-9)

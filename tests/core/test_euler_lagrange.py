@@ -111,3 +111,29 @@ def test_from_kinetic_energy_passes_gravity_on():
         lambda q, qd: 0.5 * 2.0 * qd[0] ** 2, 1, potential=lambda q: 9.81 * 2.0 * q[0]
     )
     np.testing.assert_allclose(system.dynamics([0.0, 0.0], [0.0]), [0.0, -9.81])
+
+
+def test_lie_g_is_one_solve_equal_to_the_product_with_g():
+    # L_g h = (dh/dq') M^-1 B, by one solve: equal to grad h @ g (NumPy solve as the oracle)
+    # and smaller than that product, which carries all n_u columns of M^-1 B
+    system = cart_pole()
+    x = system.x
+    h = ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2
+    fn = ca.Function("lg", [x], [system.lie_g(h)], {"cse": True})
+    product = ca.Function("gh", [x], [ca.mtimes(ca.jacobian(h, x), system.g_expr)], {"cse": True})
+    arm = PlanarArm3().system
+    z = arm.x
+    h3 = ca.sin(z[0] + z[1]) * z[3] + z[4] * z[5]
+    full = ca.Function("p", [z], [ca.mtimes(ca.jacobian(h3, z), arm.g_expr)], {"cse": True})
+    assert ca.Function("s", [z], [arm.lie_g(h3)], {"cse": True}).n_instructions() < (
+        full.n_instructions()
+    )
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        s = rng.uniform(-1, 1, 4)
+        M, B = system.mass(s[:2]), system.input_matrix(s[:2])
+        dh_dqd = np.array([np.sin(s[0]), 2 * s[1] * s[3]])
+        want = np.linalg.solve(M, dh_dqd) @ B
+        np.testing.assert_allclose(np.asarray(fn(s)).reshape(-1), want, rtol=1e-12)
+        np.testing.assert_allclose(np.asarray(product(s)).reshape(-1), want, rtol=1e-12)
+    assert system.lie_g(ca.cos(x[0])).nnz() == 0  # a function of q alone: structurally zero
