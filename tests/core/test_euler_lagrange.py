@@ -10,7 +10,7 @@ from hocbf.errors import DimensionError
 from hocbf.models import PlanarArm3
 
 
-def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81):
+def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81, **options):
     """q = [cart position (m), pole angle from upright (rad)]; u = cart force (N)."""
 
     def mass(q):
@@ -21,7 +21,13 @@ def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81):
         return mp * grav * ell * ca.cos(q[1])
 
     return EulerLagrangeSystem(
-        mass, None, 2, "cart_pole", potential=potential, input_matrix=np.array([[1.0], [0.0]])
+        mass,
+        None,
+        2,
+        "cart_pole",
+        potential=potential,
+        input_matrix=np.array([[1.0], [0.0]]),
+        **options,
     )
 
 
@@ -116,12 +122,17 @@ def test_from_kinetic_energy_passes_gravity_on():
 def test_lie_g_is_one_solve_equal_to_the_product_with_g():
     # L_g h = (dh/dq') M^-1 B, by one solve: equal to grad h @ g (NumPy solve as the oracle)
     # and smaller than that product, which carries all n_u columns of M^-1 B
-    system = cart_pole()
+    system = cart_pole(solve_lie_g=True)
     x = system.x
     h = ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2
     fn = ca.Function("lg", [x], [system.lie_g(h)], {"cse": True})
     product = ca.Function("gh", [x], [ca.mtimes(ca.jacobian(h, x), system.g_expr)], {"cse": True})
-    arm = PlanarArm3().system
+
+    def mass(q):  # A(q) A(q)^T + I: symmetric positive definite
+        A = ca.vertcat(*[ca.horzcat(*[ca.sin(q[j] + i) for j in range(3)]) for i in range(3)])
+        return ca.mtimes(A, A.T) + ca.SX.eye(3)
+
+    arm = EulerLagrangeSystem(mass, None, 3, "arm", solve_lie_g=True)
     z = arm.x
     h3 = ca.sin(z[0] + z[1]) * z[3] + z[4] * z[5]
     full = ca.Function("p", [z], [ca.mtimes(ca.jacobian(h3, z), arm.g_expr)], {"cse": True})
