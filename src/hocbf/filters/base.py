@@ -175,7 +175,8 @@ class SafetyFilter:
         """
         driver = self._driver
         p = None if params is None and not self.step.params else self.param_vector(params, driver.p)
-        return driver.solve(real_time(t), x, u_nom, p, self.on_infeasible)
+        t = t if t.__class__ is float else real_time(t)
+        return driver.solve(t, x, u_nom, p, self.on_infeasible)
 
     def build_qp(self, t: float, x: Any, u_nom: Any, params: Any = None) -> QP:
         """The step's QP over z at time t [s], state x, nominal u_nom (a copy)."""

@@ -63,6 +63,7 @@ class StepDriver:
         # read at every step: looked up once here
         self._daqp = solver == "daqp"
         self._x_shape, self._u_shape = self.x.shape, self.u_nom.shape
+        self._evaluate, self._u_is_z = self.fn.evaluate, step.nz == step.q
 
     @property
     def compiled(self) -> bool:
@@ -93,7 +94,7 @@ class StepDriver:
             self._write_bounds(t)
         if p is not None and p is not self.p:  # SafetyFilter.solve writes self.p itself
             self.p[:] = p
-        self.fn.evaluate()
+        self._evaluate()
         flags = self.flags.tolist()
         if flags[1] < 0.5:
             self.check_inputs()
@@ -131,8 +132,7 @@ class StepDriver:
             self.post.inputs[-1][:] = z
             self.post.evaluate()
             post = self.post.outputs[0].copy()
-        q = self._u_shape[0]
-        u = z if z.shape[0] == q else z[:q].copy()
+        u = z if self._u_is_z else z[: self._u_shape[0]].copy()
         return FilterResult.deferred(u, status, partial(self._info, diag, common, post))
 
     def _info(self, diag: np.ndarray, common: Any, post: np.ndarray | None) -> dict[str, Any]:
