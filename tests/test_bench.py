@@ -47,6 +47,14 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert all(
         r["instructions"] > 0 and r["daqp_median_us"] > 0 for r in result["scaling"]["barriers"]
     )
+    # the Panda rows: each beside daqp.solve on the same QPs, QP (55) also exported
+    panda = {r["filter"]: r for r in result["robots"] if "error" not in r}
+    for row in panda.values():
+        assert row["daqp_median_us"] > 0 and row["daqp_ratio"] > 0
+    if "QP (55)" in panda:
+        export = panda["QP (55)"]["export"]
+        assert "error" in export or export["export_median_ns"] > 0
+        assert any(t["case"].startswith("panda7 QP (55)") for t in result["targets"])
     simulated = [r for r in result["scaling"]["horizon"] if r["loop"] == "hocbf.simulate"]
     assert [r["steps"] for r in simulated] == [200, 500]
     out = capsys.readouterr().out

@@ -122,7 +122,7 @@ def test_from_kinetic_energy_passes_gravity_on():
 def test_lie_g_is_one_solve_equal_to_the_product_with_g():
     # L_g h = (dh/dq') M^-1 B, by one solve: equal to grad h @ g (NumPy solve as the oracle)
     # and smaller than that product, which carries all n_u columns of M^-1 B
-    system = cart_pole(solve_lie_g=True)
+    system = cart_pole(compact_lie=True)
     x = system.x
     h = ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2
     fn = ca.Function("lg", [x], [system.lie_g(h)], {"cse": True})
@@ -132,7 +132,7 @@ def test_lie_g_is_one_solve_equal_to_the_product_with_g():
         A = ca.vertcat(*[ca.horzcat(*[ca.sin(q[j] + i) for j in range(3)]) for i in range(3)])
         return ca.mtimes(A, A.T) + ca.SX.eye(3)
 
-    arm = EulerLagrangeSystem(mass, None, 3, "arm", solve_lie_g=True)
+    arm = EulerLagrangeSystem(mass, None, 3, "arm", compact_lie=True)
     z = arm.x
     h3 = ca.sin(z[0] + z[1]) * z[3] + z[4] * z[5]
     full = ca.Function("p", [z], [ca.mtimes(ca.jacobian(h3, z), arm.g_expr)], {"cse": True})
@@ -148,3 +148,21 @@ def test_lie_g_is_one_solve_equal_to_the_product_with_g():
         np.testing.assert_allclose(np.asarray(fn(s)).reshape(-1), want, rtol=1e-12)
         np.testing.assert_allclose(np.asarray(product(s)).reshape(-1), want, rtol=1e-12)
     assert system.lie_g(ca.cos(x[0])).nnz() == 0  # a function of q alone: structurally zero
+
+
+def test_compact_lie_f_is_the_directional_derivative_along_f():
+    # one forward sweep along f: equal to the gradient times f (central differences of the
+    # expression along the drift as the oracle) for a scalar and a column expression
+    system = cart_pole(compact_lie=True)
+    x = system.x
+    exprs = ca.vertcat(ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2, ca.cos(x[1]) * x[3])
+    fn = ca.Function("lf", [x], [system.lie_f(exprs)])
+    value = ca.Function("h", [x], [exprs])
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        s = rng.uniform(-1, 1, 4)
+        step = 1e-6 * system.f(s)
+        want = (np.asarray(value(s + step)) - np.asarray(value(s - step))).reshape(-1) / 2e-6
+        np.testing.assert_allclose(np.asarray(fn(s)).reshape(-1), want, rtol=1e-7, atol=1e-8)
+    plain = cart_pole()
+    assert plain.compact_lie is False and system.compact_lie is True

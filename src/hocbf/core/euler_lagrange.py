@@ -103,9 +103,10 @@ class EulerLagrangeSystem(ControlAffineSystem):
         coriolis_force: callable (q, q') -> C(q, q') q' (n_dof,), used in the drift instead
             of the product C q' when it is cheaper (e.g. a recursive Newton-Euler term);
             it must equal C q' (checked at sample states, ModelParameterError otherwise).
-        solve_lie_g: L_g of an expression by one solve with M's factor (see
-            :meth:`lie_g`) instead of the product with g = [0; M^{-1} B]; smaller for a
-            robot's many inputs, equal to round-off (the manipulators use it).
+        compact_lie: Lie derivatives in fewer operations, equal to round-off (the
+            manipulators use it): L_f by one forward sweep along f instead of the gradient
+            times f, and L_g by one solve with M's factor instead of the product with
+            g = [0; M^{-1} B] (:meth:`lie_g`).
 
     Attributes:
         q, qd: the halves of ``x``; M_expr, C_expr, G_expr (n, 1), D_expr (n, 1),
@@ -123,7 +124,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
         damping: Callable[[ca.SX, ca.SX], Any] | None = None,
         potential: Callable[[ca.SX], Any] | None = None,
         coriolis_force: Callable[[ca.SX, ca.SX], Any] | None = None,
-        solve_lie_g: bool = False,
+        compact_lie: bool = False,
     ) -> None:
         if isinstance(n_dof, bool) or int(n_dof) != n_dof or n_dof < 1:
             raise DimensionError(f"n_dof must be a positive integer, got {n_dof!r}")
@@ -181,7 +182,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
         self.q = self.x[:n]
         self.qd = self.x[n:]
         self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr = cache["out"][:5]
-        self.solve_lie_g = bool(solve_lie_g)
+        self.compact_lie = bool(compact_lie)
         self.has_gravity = gravity is not None or potential is not None
         self.has_damping = damping is not None
         self._numeric = ca.Function(
@@ -190,14 +191,21 @@ class EulerLagrangeSystem(ControlAffineSystem):
             [self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr],
         )
 
+    def lie_f(self, expr: ca.SX) -> ca.SX:
+        """L_f of a scalar or column expression; with ``compact_lie`` one forward sweep
+        along f (a directional derivative), else the Jacobian times f."""
+        if not self.compact_lie:
+            return super().lie_f(expr)
+        return ca.jtimes(expr, self.x, self.f_expr)
+
     def lie_g(self, expr: ca.SX) -> ca.SX:
         """L_g of a scalar expression: (d expr / dq') M^{-1} B, shape (1, n_u).
 
-        With ``solve_lie_g``: one solve with M's LDL^T factor (its nodes are those of f and
+        With ``compact_lie``: one solve with M's LDL^T factor (its nodes are those of f and
         g, merged by the step's cse) instead of the product with all n_u columns of
         M^{-1} B (a 7-DOF arm's QP (55) step: 5 % fewer instructions).
         """
-        if not self.solve_lie_g:
+        if not self.compact_lie:
             return super().lie_g(expr)
         n = self.n_dof
         grad = ca.jacobian(expr, self.x)[:, n:]

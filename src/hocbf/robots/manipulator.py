@@ -175,7 +175,7 @@ class Manipulator:
             input_matrix=act.get("B"),
             # MuJoCo: joint damping and servo bias; URDF: <dynamics damping>
             damping=act["passive"] if actuation else _viscous(self.damping),
-            solve_lie_g=True,
+            compact_lie=True,
         )
         self._check_mass_matrix(joints)
         rubbing = [j.name for j in joints if j.friction > 0]
