@@ -10,7 +10,6 @@ Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
 from __future__ import annotations
 
 import math
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -133,7 +132,7 @@ class StepDriver:
             self.post.evaluate()
             post = self.post.outputs[0].copy()
         u = z if self._u_is_z else z[: self._u_shape[0]].copy()
-        return FilterResult.deferred(u, status, partial(self._info, diag, common, post))
+        return FilterResult.deferred(u, status, self._info, (diag, common, post))
 
     def _info(self, diag: np.ndarray, common: Any, post: np.ndarray | None) -> dict[str, Any]:
         """The step's info: its diagnostics, the QP outcome (``common``: the entries, or

@@ -36,27 +36,31 @@ class FilterResult:
             control loop that reads only ``u`` and ``status`` does not pay for it.
     """
 
-    __slots__ = ("u", "status", "_info", "_decode")
+    __slots__ = ("u", "status", "_info", "_decode", "_args")
 
     def __init__(self, u: np.ndarray, status: QPStatus, info: dict[str, Any] | None = None):
         self.u, self.status = u, status
         self._info = {} if info is None else info
-        self._decode: Callable[[], dict[str, Any]] | None = None
+        self._decode: Callable[..., dict[str, Any]] | None = None
+        self._args: tuple = ()
 
     @classmethod
     def deferred(
-        cls, u: np.ndarray, status: QPStatus, decode: Callable[[], dict[str, Any]]
-    ) -> FilterResult:
-        """A result whose ``info`` is ``decode()``, called once, on first access."""
+        cls, u: np.ndarray, status: QPStatus, decode: Callable[..., dict[str, Any]],
+        args: tuple = (),
+    ) -> FilterResult:  # fmt: skip
+        """A result whose ``info`` is ``decode(*args)``, called once, on first access (the
+        arguments are kept, not bound into a partial: a step makes one result per call)."""
         result = cls.__new__(cls)
-        result.u, result.status, result._info, result._decode = u, status, None, decode
+        result.u, result.status, result._info = u, status, None
+        result._decode, result._args = decode, args
         return result
 
     @property
     def info(self) -> dict[str, Any]:
         if self._info is None:
-            self._info = self._decode()  # type: ignore[misc]
-            self._decode = None
+            self._info = self._decode(*self._args)  # type: ignore[misc]
+            self._decode, self._args = None, ()
         return self._info
 
     def __repr__(self) -> str:
