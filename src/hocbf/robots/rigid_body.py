@@ -204,8 +204,9 @@ class HingeTree:
             for j, S in subspaces[i]:
                 if qd is not None:
                     vj = S * qd[j]
-                    v = v + vj
+                    # (v + vj) x vj = v x vj: zero, and so dropped, below a resting base
                     a = a + _cross_motion(v, vj)
+                    v = v + vj
             m, c, Ic = inertias[i]
             vel.append(v)
             acc.append(a)
