@@ -194,7 +194,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
     def lie_f(self, expr: ca.SX) -> ca.SX:
         """L_f of a scalar or column expression; with ``compact_lie`` one forward sweep
         along f (a directional derivative), else the Jacobian times f."""
-        if not self.compact_lie:
+        if not self.compact_lie or expr.shape[1] != 1:  # a row keeps the generic shape
             return super().lie_f(expr)
         return ca.jtimes(expr, self.x, self.f_expr)
 
