@@ -10,7 +10,7 @@ from hocbf.errors import DimensionError
 from hocbf.models import PlanarArm3
 
 
-def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81):
+def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81, **options):
     """q = [cart position (m), pole angle from upright (rad)]; u = cart force (N)."""
 
     def mass(q):
@@ -21,7 +21,13 @@ def cart_pole(mc=1.0, mp=0.3, ell=0.5, grav=9.81):
         return mp * grav * ell * ca.cos(q[1])
 
     return EulerLagrangeSystem(
-        mass, None, 2, "cart_pole", potential=potential, input_matrix=np.array([[1.0], [0.0]])
+        mass,
+        None,
+        2,
+        "cart_pole",
+        potential=potential,
+        input_matrix=np.array([[1.0], [0.0]]),
+        **options,
     )
 
 
@@ -111,3 +117,52 @@ def test_from_kinetic_energy_passes_gravity_on():
         lambda q, qd: 0.5 * 2.0 * qd[0] ** 2, 1, potential=lambda q: 9.81 * 2.0 * q[0]
     )
     np.testing.assert_allclose(system.dynamics([0.0, 0.0], [0.0]), [0.0, -9.81])
+
+
+def test_lie_g_is_one_solve_equal_to_the_product_with_g():
+    # L_g h = (dh/dq') M^-1 B, by one solve: equal to grad h @ g (NumPy solve as the oracle)
+    # and smaller than that product, which carries all n_u columns of M^-1 B
+    system = cart_pole(compact_lie=True)
+    x = system.x
+    h = ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2
+    fn = ca.Function("lg", [x], [system.lie_g(h)], {"cse": True})
+    product = ca.Function("gh", [x], [ca.mtimes(ca.jacobian(h, x), system.g_expr)], {"cse": True})
+
+    def mass(q):  # A(q) A(q)^T + I: symmetric positive definite
+        A = ca.vertcat(*[ca.horzcat(*[ca.sin(q[j] + i) for j in range(3)]) for i in range(3)])
+        return ca.mtimes(A, A.T) + ca.SX.eye(3)
+
+    arm = EulerLagrangeSystem(mass, None, 3, "arm", compact_lie=True)
+    z = arm.x
+    h3 = ca.sin(z[0] + z[1]) * z[3] + z[4] * z[5]
+    full = ca.Function("p", [z], [ca.mtimes(ca.jacobian(h3, z), arm.g_expr)], {"cse": True})
+    assert ca.Function("s", [z], [arm.lie_g(h3)], {"cse": True}).n_instructions() < (
+        full.n_instructions()
+    )
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        s = rng.uniform(-1, 1, 4)
+        M, B = system.mass(s[:2]), system.input_matrix(s[:2])
+        dh_dqd = np.array([np.sin(s[0]), 2 * s[1] * s[3]])
+        want = np.linalg.solve(M, dh_dqd) @ B
+        np.testing.assert_allclose(np.asarray(fn(s)).reshape(-1), want, rtol=1e-12)
+        np.testing.assert_allclose(np.asarray(product(s)).reshape(-1), want, rtol=1e-12)
+    assert system.lie_g(ca.cos(x[0])).nnz() == 0  # a function of q alone: structurally zero
+
+
+def test_compact_lie_f_is_the_directional_derivative_along_f():
+    # one forward sweep along f: equal to the gradient times f (central differences of the
+    # expression along the drift as the oracle) for a scalar and a column expression
+    system = cart_pole(compact_lie=True)
+    x = system.x
+    exprs = ca.vertcat(ca.sin(x[0]) * x[2] + x[1] * x[3] ** 2, ca.cos(x[1]) * x[3])
+    fn = ca.Function("lf", [x], [system.lie_f(exprs)])
+    value = ca.Function("h", [x], [exprs])
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        s = rng.uniform(-1, 1, 4)
+        step = 1e-6 * system.f(s)
+        want = (np.asarray(value(s + step)) - np.asarray(value(s - step))).reshape(-1) / 2e-6
+        np.testing.assert_allclose(np.asarray(fn(s)).reshape(-1), want, rtol=1e-7, atol=1e-8)
+    plain = cart_pole()
+    assert plain.compact_lie is False and system.compact_lie is True

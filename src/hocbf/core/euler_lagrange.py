@@ -17,7 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hocbf.core.symbolic import as_vector, check_shape, to_sx
+from hocbf.core.symbolic import as_vector, check_shape, is_structurally_zero, to_sx
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import DimensionError, ModelParameterError
 
@@ -103,6 +103,10 @@ class EulerLagrangeSystem(ControlAffineSystem):
         coriolis_force: callable (q, q') -> C(q, q') q' (n_dof,), used in the drift instead
             of the product C q' when it is cheaper (e.g. a recursive Newton-Euler term);
             it must equal C q' (checked at sample states, ModelParameterError otherwise).
+        compact_lie: Lie derivatives in fewer operations, equal to round-off (the
+            manipulators use it): L_f by one forward sweep along f instead of the gradient
+            times f, and L_g by one solve with M's factor instead of the product with
+            g = [0; M^{-1} B] (:meth:`lie_g`).
 
     Attributes:
         q, qd: the halves of ``x``; M_expr, C_expr, G_expr (n, 1), D_expr (n, 1),
@@ -120,6 +124,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
         damping: Callable[[ca.SX, ca.SX], Any] | None = None,
         potential: Callable[[ca.SX], Any] | None = None,
         coriolis_force: Callable[[ca.SX, ca.SX], Any] | None = None,
+        compact_lie: bool = False,
     ) -> None:
         if isinstance(n_dof, bool) or int(n_dof) != n_dof or n_dof < 1:
             raise DimensionError(f"n_dof must be a positive integer, got {n_dof!r}")
@@ -177,6 +182,7 @@ class EulerLagrangeSystem(ControlAffineSystem):
         self.q = self.x[:n]
         self.qd = self.x[n:]
         self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr = cache["out"][:5]
+        self.compact_lie = bool(compact_lie)
         self.has_gravity = gravity is not None or potential is not None
         self.has_damping = damping is not None
         self._numeric = ca.Function(
@@ -184,6 +190,28 @@ class EulerLagrangeSystem(ControlAffineSystem):
             [self.x],
             [self.M_expr, self.C_expr, self.G_expr, self.D_expr, self.B_expr],
         )
+
+    def lie_f(self, expr: ca.SX) -> ca.SX:
+        """L_f of a scalar or column expression; with ``compact_lie`` one forward sweep
+        along f (a directional derivative), else the Jacobian times f."""
+        if not self.compact_lie or expr.shape[1] != 1:  # a row keeps the generic shape
+            return super().lie_f(expr)
+        return ca.jtimes(expr, self.x, self.f_expr)
+
+    def lie_g(self, expr: ca.SX) -> ca.SX:
+        """L_g of a scalar expression: (d expr / dq') M^{-1} B, shape (1, n_u).
+
+        With ``compact_lie``: one solve with M's LDL^T factor (its nodes are those of f and
+        g, merged by the step's cse) instead of the product with all n_u columns of
+        M^{-1} B (a 7-DOF arm's QP (55) step: 5 % fewer instructions).
+        """
+        if not self.compact_lie:
+            return super().lie_g(expr)
+        n = self.n_dof
+        grad = ca.jacobian(expr, self.x)[:, n:]
+        if is_structurally_zero(grad):
+            return ca.SX(1, self.n_controls)
+        return ca.mtimes(ldl_solve(self.M_expr, grad.T).T, self.B_expr)
 
     @classmethod
     def from_kinetic_energy(

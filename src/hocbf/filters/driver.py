@@ -11,7 +11,6 @@ Other solvers get a :class:`~hocbf.qp.QP` copy of the same data.
 from __future__ import annotations
 
 import math
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -62,6 +61,10 @@ class StepDriver:
         self.varying = bounds.is_time_varying
         if not self.varying:
             self._write_bounds(0.0)
+        # read at every step: looked up once here
+        self._daqp = solver == "daqp"
+        self._x_shape, self._u_shape = self.x.shape, self.u_nom.shape
+        self._evaluate, self._u_is_z = self.fn.evaluate, step.nz == step.q
 
     @property
     def compiled(self) -> bool:
@@ -78,14 +81,21 @@ class StepDriver:
         or infinite x or u_nom (the step's finite flag covers them, so the check costs
         nothing on a finite step).
         """
-        _write(self.x, x, "x")
-        _write(self.u_nom, u_nom, "u_nom")
+        # the fast path only for float64 arrays: a complex one would lose its imaginary part
+        if x.__class__ is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
+            self.x[:] = x
+        else:
+            self.x[:] = as_vector(x, self._x_shape[0], "x")
+        if u_nom.__class__ is np.ndarray and u_nom.dtype is _F64 and u_nom.shape == self._u_shape:
+            self.u_nom[:] = u_nom
+        else:
+            self.u_nom[:] = as_vector(u_nom, self._u_shape[0], "u_nom")
         self.t[0] = t
         if self.varying:
             self._write_bounds(t)
         if p is not None and p is not self.p:  # SafetyFilter.solve writes self.p itself
             self.p[:] = p
-        self.fn.evaluate()
+        self._evaluate()
         flags = self.flags.tolist()
         if flags[1] < 0.5:
             self.check_inputs()
@@ -108,11 +118,11 @@ class StepDriver:
         diag = self.diag.copy()
         if finite < 0.5:
             z, status, common = self._non_finite()
-        elif self.mode[0] < 0.5:
+        elif self.mode.item() < 0.5:
             z = np.zeros(self.step.nz)
             z[: self.step.q] = self.u_pass
             status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
-        elif self.solver == "daqp" and (z := self.qp.solve_point()) is not None:
+        elif self._daqp and (z := self.qp.solve_point()) is not None:
             status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
         else:
             z, status, common = self._unsolved(policy)
@@ -123,9 +133,8 @@ class StepDriver:
             self.post.inputs[-1][:] = z
             self.post.evaluate()
             post = self.post.outputs[0].copy()
-        q = self.step.q
-        u = z if z.shape[0] == q else z[:q].copy()
-        return FilterResult.deferred(u, status, partial(self._info, diag, common, post))
+        u = z if self._u_is_z else z[: self._u_shape[0]].copy()
+        return FilterResult.deferred(u, status, self._info, (diag, common, post))
 
     def _info(self, diag: np.ndarray, common: Any, post: np.ndarray | None) -> dict[str, Any]:
         """The step's info: its diagnostics, the QP outcome (``common``: the entries, or
@@ -220,11 +229,3 @@ def unconstrained_in_box(qp: QP) -> np.ndarray:
         z = np.zeros(qp.n)
     z = np.where(np.isfinite(z), z, 0.0)
     return np.clip(z, qp.lower, qp.upper)
-
-
-def _write(buffer: np.ndarray, value: Any, what: str) -> None:
-    # the fast path only for float64 arrays: a complex one would lose its imaginary part
-    if value.__class__ is np.ndarray and value.dtype is _F64 and value.shape == buffer.shape:
-        buffer[:] = value
-    else:
-        buffer[:] = as_vector(value, buffer.shape[0], what)
