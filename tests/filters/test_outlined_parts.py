@@ -2,11 +2,14 @@
 kind share one called Function, and the step's values are those of each barrier alone."""
 
 import math
+from contextlib import nullcontext
 
 import numpy as np
 import pytest
 
 import hocbf
+import hocbf.core.compiled
+import hocbf.filters.step
 from hocbf.models import disc_obstacle, double_integrator
 
 BOX = hocbf.InputBounds([-2.0, -2.0], [2.0, 2.0])
@@ -31,7 +34,8 @@ def test_step_size_does_not_grow_with_the_barriers(make):
     system = double_integrator(2)
     small = make(system, _discs(system, 4), BOX, compile="vm").step
     large = make(system, _discs(system, 16), BOX, compile="vm").step
-    assert len(large.parts) <= 2
+    parts = [f for f in large.parts if "lazy" not in f.name()]  # QP (20): + Remark 2's
+    assert len(parts) <= 2 and len(large.parts) - len(parts) <= len(parts)
     per_barrier = (large.n_instructions - small.n_instructions) / 12
     assert per_barrier < 80
 
@@ -61,3 +65,44 @@ def test_shared_step_equals_each_barrier_alone(make):
                     got = np.atleast_1d(info[key])
                     want = np.atleast_1d(ref_info[key])
                     np.testing.assert_array_equal(got[want.size * i : want.size * (i + 1)], want)
+
+
+def _inlined_step(monkeypatch, make, system, bars):
+    """The step built as one function: no parts, Remark 2's search an if_else."""
+    with monkeypatch.context() as m:
+        m.setattr(hocbf.filters.step.QPBuilder, "outlined", lambda self, name: nullcontext())
+        return make(system, bars, BOX, compile="vm").step
+
+
+def _step_inputs(step, rng, n_states):
+    for _ in range(n_states):
+        x = np.r_[rng.uniform(-3.5, 3.5, 2), rng.uniform(-4, 4, 2)]
+        yield [0.0, x, rng.uniform(-2, 2, 2), *BOX.at(0.0), *BOX.rate(0.0),
+               np.zeros(step.n_params), np.ones(len(step.settings))]  # fmt: skip
+
+
+@pytest.mark.parametrize("compile", ["vm", "jit"])
+def test_lazy_remark2_step_equals_the_inlined_step(monkeypatch, compile):
+    # Remark 2's search is a conditional call evaluated only where b_F <= tol; every
+    # output of the step (QP data, flags, diagnostics) equals the one-function step's,
+    # bitwise, on states where the search runs and where it does not
+    system = double_integrator(2)
+    bars = _discs(system, 6)
+    make = hocbf.FeasibilityGuaranteedFilter
+    ref = _inlined_step(monkeypatch, make, system, bars)
+    step = make(system, bars, BOX, compile="vm").step
+    assert not ref.parts and any("lazy" in f.name() for f in step.parts)
+    assert step.n_instructions < ref.n_instructions
+    fn = hocbf.core.compiled.CompiledFunction(step.function, compile)
+    diag = step.diagnostics
+    fired = quiet = 0
+    for args in _step_inputs(step, np.random.default_rng(1), 200):
+        want = ref.function.call(args)
+        for buffer, value in zip(fn.inputs, args, strict=True):
+            buffer[:] = np.ravel(value)
+        fn.evaluate()
+        for got, expected in zip(fn.outputs, want, strict=True):
+            np.testing.assert_array_equal(got, np.ravel(np.asarray(expected, dtype=float), "F"))
+        n_fired = int(np.sum(diag.decode(fn.outputs[8])["remark2"]))
+        fired, quiet = fired + n_fired, quiet + (n_fired == 0)
+    assert fired > 20 and quiet > 20

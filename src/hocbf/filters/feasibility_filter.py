@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import casadi as ca
@@ -287,6 +288,7 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
             source,
             psi_source,
             self.b_F_tol,
+            partial(builder.lazy, f"delta_{row.name}"),
         )
         a, c, b_F, drift, Lg_b_F, psi, b = terms(t, x, p, delta, w, *sym.box)
         if self._switches is not None:

@@ -5,8 +5,10 @@ when psi_{m-1} > 0. When that cannot help (psi_{m-1} <= 0), eq. (31) scales an i
 alpha_i by delta_i > 1 if d/dt alpha_i(psi_{i-1}) > 0 and by 0 < delta_i < 1 otherwise.
 The paper gives no magnitude for delta: we try powers of two (2, 4, ..., 2^10, or their
 inverses) in that order and keep the first that brings b_F above the tolerance, else the
-best tried. The search is unrolled into the step's graph: every candidate is evaluated and
-the choice made with if_else, the same choice a loop would make.
+best tried. The search is unrolled into a graph: every candidate is evaluated and the
+choice made with if_else, the same choice a loop would make. The step evaluates that graph
+only where Remark 2 fires (``select``: QPBuilder.lazy, a conditional call), so a step
+whose b_F are all above the tolerance costs one b_F per barrier, not 21.
 """
 
 from __future__ import annotations
@@ -20,8 +22,19 @@ from hocbf.core.barrier import HOCBF
 MAX_DOUBLINGS = 10
 
 
+Select = Callable[[ca.SX, ca.SX, ca.DM], ca.SX]
+
+
+def _eager(fired: ca.SX, delta: ca.SX, ones: ca.DM) -> ca.SX:
+    return ca.if_else(fired, delta, ones)
+
+
 def remark2_delta_expr(
-    b_F_of: Callable[[ca.SX], ca.SX], source: HOCBF, psi: ca.SX, tol: ca.SX
+    b_F_of: Callable[[ca.SX], ca.SX],
+    source: HOCBF,
+    psi: ca.SX,
+    tol: ca.SX,
+    select: Select = _eager,
 ) -> tuple[ca.SX, ca.SX]:
     """(delta (m,), fired): the scalings Remark 2 picks, ones unless b_F(ones) <= tol.
 
@@ -29,11 +42,23 @@ def remark2_delta_expr(
         b_F_of: delta (m,) -> b_F at the step's state with those scalings.
         source: the HOCBF b_F is derived from. psi: its (m,) chain at delta = ones.
         tol: Remark 2 fires when b_F <= tol (NaN fires too: ``not b_F > tol``).
+        select: (fired, the search's delta, ones) -> delta; by default one if_else, so
+            the search is evaluated at every step.
     """
     m = source.relative_degree
     ones = ca.DM.ones(m)
     base = b_F_of(ones)
     fired = ca.logic_not(base > tol)
+    return select(fired, _search(b_F_of, source, psi, tol, base), ones), fired
+
+
+def _search(
+    b_F_of: Callable[[ca.SX], ca.SX], source: HOCBF, psi: ca.SX, tol: ca.SX, base: ca.SX
+) -> ca.SX:
+    """The scalings of eqs. (30)-(31) tried in order: the first with b_F > tol, else the
+    best tried (``base``: b_F at ones)."""
+    m = source.relative_degree
+    ones = ca.DM.ones(m)
     best, best_value = ca.SX(ones), base
     chosen, found = ca.SX(ones), ca.SX(0.0)
     alpha_last = source.alphas[m - 1](psi[m - 1])
@@ -55,5 +80,4 @@ def remark2_delta_expr(
             hit = ca.logic_and(open_, value > tol)
             chosen = ca.if_else(hit, delta, chosen)
             found = ca.logic_or(found, hit)
-    delta = ca.if_else(found, chosen, best)
-    return ca.if_else(fired, delta, ones), fired
+    return ca.if_else(found, chosen, best)

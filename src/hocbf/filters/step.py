@@ -21,7 +21,7 @@ from hocbf.core.barrier import HOCBF
 from hocbf.core.system import function_name
 from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
-from hocbf.filters.outline import call_parts
+from hocbf.filters.outline import Lazy, call_parts
 from hocbf.qp.problem import ROW_NORM_FLOOR
 
 STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
@@ -172,9 +172,10 @@ class QPBuilder:
         self._per_barrier: dict[str, _PerBarrier] = {}
         self._post: list[tuple[str, str, Callable[[ca.SX], Any], bool]] = []
         self._must_be_finite: list[ca.SX] = []
-        self._pending: list[tuple[str, list[tuple[Any, int, ca.SX]]]] = []
+        self._pending: list[tuple[str, list[tuple[Any, int, ca.SX]], list[Lazy]]] = []
         self._parts: list[ca.Function] = []
         self._outlining = False
+        self._lazy: list[Lazy] = []
 
     # -- inputs --------------------------------------------------------------------------
     def params(self, name: str, size: int) -> ca.SX:
@@ -212,6 +213,20 @@ class QPBuilder:
         """A quantity the step decides with (a Type-2 activation edge): NaN or inf there
         makes the step FAILED, like non-finite QP data."""
         self._must_be_finite.append(ca.vec(ca.SX(expr)))
+
+    def lazy(self, name: str, flag: Any, expr: Any, default: Any) -> ca.SX:
+        """``expr`` where ``flag`` (0 or 1) is 1, else the constant ``default``; inside
+        :meth:`outlined` ``expr`` is evaluated only where ``flag`` is 1 (a conditional
+        call, filters/outline.py), elsewhere it is one expression, every term evaluated.
+        The values are the same either way."""
+        expr = ca.SX(expr)
+        value = np.broadcast_to(np.asarray(default, dtype=float), expr.shape).copy()
+        symbol = ca.SX.sym(name, expr.shape)
+        lazy = Lazy(symbol, ca.SX(flag), expr, value)
+        if not self._outlining:
+            return lazy.eager()
+        self._lazy.append(lazy)
+        return symbol
 
     # -- terms ---------------------------------------------------------------------------
     def add_variables(self, size: int, lower: Any, upper: Any, weight: Any, linear: Any) -> int:
@@ -259,7 +274,7 @@ class QPBuilder:
             return
         n_rows, n_finite = len(self._rows), len(self._must_be_finite)
         n_parts = {key: len(e.parts) for key, e in self._per_barrier.items()}
-        self._outlining = True
+        self._outlining, self._lazy = True, []
         try:
             yield
         finally:
@@ -276,15 +291,16 @@ class QPBuilder:
         slots += [(self._must_be_finite, i, self._must_be_finite[i])
                   for i in range(n_finite, len(self._must_be_finite))]  # fmt: skip
         if slots:
-            self._pending.append((function_name(self.name, name), slots))
+            self._pending.append((function_name(self.name, name), slots, self._lazy))
+        self._lazy = []
 
     def _call_parts(self) -> None:
         """Replace the outlined terms by the outputs of their called Functions."""
         sym = self.sym
         common = ca.vertcat(sym.t, sym.x, sym.u_nom, *sym.box)
-        parts = [(name, [e for _, _, e in slots]) for name, slots in self._pending]
+        parts = [(name, [e for _, _, e in slots], lazy) for name, slots, lazy in self._pending]
         values, self._parts = call_parts(common, parts)
-        for (_, slots), vals in zip(self._pending, values, strict=True):
+        for (_, slots, _), vals in zip(self._pending, values, strict=True):
             for (box, i, _), value in zip(slots, vals, strict=True):
                 if isinstance(box, _Row):
                     unit = list(box.unit)  # type: ignore[arg-type]
