@@ -81,11 +81,14 @@ def _step_inputs(step, rng, n_states):
                np.zeros(step.n_params), np.ones(len(step.settings))]  # fmt: skip
 
 
-@pytest.mark.parametrize("compile", ["vm", "jit"])
-def test_lazy_remark2_step_equals_the_inlined_step(monkeypatch, compile):
+@pytest.mark.parametrize(
+    "which, compile", [("function", "vm"), ("function", "jit"), ("native", "vm"), ("native", "jit")]
+)
+def test_lazy_remark2_step_equals_the_inlined_step(monkeypatch, which, compile):
     # Remark 2's search is a conditional call evaluated only where b_F <= tol; every
     # output of the step (QP data, flags, diagnostics) equals the one-function step's,
-    # bitwise, on states where the search runs and where it does not
+    # bitwise, on states where the search runs and where it does not; the SX step (the
+    # VM's, the rollout's and the export's) and its MX form (the compiled driver's)
     system = double_integrator(2)
     bars = _discs(system, 6)
     make = hocbf.FeasibilityGuaranteedFilter
@@ -93,7 +96,7 @@ def test_lazy_remark2_step_equals_the_inlined_step(monkeypatch, compile):
     step = make(system, bars, BOX, compile="vm").step
     assert not ref.parts and any("lazy" in f.name() for f in step.parts)
     assert step.n_instructions < ref.n_instructions
-    fn = hocbf.core.compiled.CompiledFunction(step.function, compile)
+    fn = hocbf.core.compiled.CompiledFunction(getattr(step, which), compile)
     diag = step.diagnostics
     fired = quiet = 0
     for args in _step_inputs(step, np.random.default_rng(1), 200):

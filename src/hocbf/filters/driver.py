@@ -48,7 +48,10 @@ class StepDriver:
         self.step, self.bounds, self.solver = step, bounds, solver
         qp = self.qp = PreparedQP(step.nz, step.k, step.row_names, scaled_rows=True, compile=mode)
         outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
-        self.fn = CompiledFunction(step.function, mode, inputs=(None,) * 8 + (settings,),
+        # the C compiler gets the MX form (block copies of the parts' outputs), the VM
+        # the SX step (no MX node overhead); the values are the same
+        native = step.native if mode is not CompileMode.VM and step.native else step.function
+        self.fn = CompiledFunction(native, mode, inputs=(None,) * 8 + (settings,),
                                    outputs=outputs)  # fmt: skip
         (self.t, self.x, self.u_nom, self.lower, self.upper, *self.rates, self.p, _) = (
             self.fn.inputs

@@ -204,32 +204,43 @@ def _lazy_calls(
             for (_, exprs, _), sub in zip(parts, subs, strict=True)]  # fmt: skip
 
 
+Call = tuple[ca.Function, list[ca.SX], list[ca.SX]]  # (Function, arguments, placeholders)
+
+
 def call_parts(
     common: ca.SX, parts: list[tuple[str, list[ca.SX], list[Lazy]]]
-) -> tuple[list[list[ca.SX]], list[ca.Function]]:
+) -> tuple[list[list[ca.SX]], list[ca.Function], list[Call]]:
     """Each part's expressions as outputs of a called Function: parts of one structure
     become one Function mapped over them (``common``: the step symbols every part may
     read, passed once; each part's other symbols and its differing constants, per part).
     A part's lazy terms (its third entry) become conditional calls inside it.
 
-    Returns the values of every part's expressions (call-node outputs, in order) and the
-    Functions called (their instruction counts make up the step's).
+    Returns the values of every part's expressions, in placeholder symbols (one per
+    output of a call), the Functions called (their instruction counts make up the
+    step's) and the calls, each (Function, its arguments, its outputs' placeholders).
     """
     functions: list[ca.Function] = []
     exprs = _lazy_calls(common, parts, functions)
     items = [(name, e, None) for (name, _, _), e in zip(parts, exprs, strict=True)]
     values: list[list[ca.SX]] = [[] for _ in parts]
+    calls: list[Call] = []
     for fn, members in _groups(common, items):
         functions.append(fn)
         if members[0][2] is None:  # one of a kind, or not exactly liftable
             index, member, _ = members[0]
-            values[index] = fn.call([common, member], False, True)
+            calls.append((fn, [common, member], _placeholders(fn, len(calls))))
+            values[index] = calls[-1][2]
             continue
         n = len(members)
         mapped = fn.map(f"{fn.name()}_map", "serial", n, [0], [])
         table = np.stack([c for *_, c in members], axis=1)
-        args = [common, ca.horzcat(*(m[1] for m in members)), ca.DM(table)]
-        outs = [_columns(v, n) for v in mapped.call(args, False, True)]
+        args = [common, ca.horzcat(*(m[1] for m in members)), ca.SX(ca.DM(table))]
+        calls.append((mapped, args, _placeholders(mapped, len(calls))))
+        outs = [_columns(v, n) for v in calls[-1][2]]
         for j, (index, *_) in enumerate(members):
             values[index] = [out[j] for out in outs]
-    return values, functions
+    return values, functions, calls
+
+
+def _placeholders(fn: ca.Function, k: int) -> list[ca.SX]:
+    return [ca.SX.sym(f"call{k}_{i}", fn.sparsity_out(i)) for i in range(fn.n_out())]

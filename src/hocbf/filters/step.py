@@ -89,6 +89,12 @@ class FilterStep:
         row_names: k labels.
         hessian: (nz, nz) the cost Hessian H, constant (the weight and the extra
             variables' weights are fixed at construction); the step also outputs it.
+        parts: the Functions ``function`` calls (outlined per-barrier terms).
+        native: None, or the same step as an MX Function for the C compiler: the parts'
+            calls, then the rest of the step (SX) on their outputs. Its C copies the
+            parts' outputs as blocks, where the SX step's C held every output of every
+            part in a local of one function (gcc was superlinear in the barriers on it).
+            The arithmetic is the SX step's, operation for operation.
     """
 
     function: ca.Function
@@ -104,6 +110,7 @@ class FilterStep:
     row_names: tuple[str, ...]
     hessian: np.ndarray
     parts: tuple[ca.Function, ...] = ()
+    native: ca.Function | None = None
 
     @property
     def n_params(self) -> int:
@@ -174,6 +181,7 @@ class QPBuilder:
         self._must_be_finite: list[ca.SX] = []
         self._pending: list[tuple[str, list[tuple[Any, int, ca.SX]], list[Lazy]]] = []
         self._parts: list[ca.Function] = []
+        self._calls: list[Any] = []  # (Function, arguments, placeholders of its outputs)
         self._outlining = False
         self._lazy: list[Lazy] = []
 
@@ -299,7 +307,7 @@ class QPBuilder:
         sym = self.sym
         common = ca.vertcat(sym.t, sym.x, sym.u_nom, *sym.box)
         parts = [(name, [e for _, _, e in slots], lazy) for name, slots, lazy in self._pending]
-        values, self._parts = call_parts(common, parts)
+        values, self._parts, self._calls = call_parts(common, parts)
         for (_, slots, _), vals in zip(self._pending, values, strict=True):
             for (box, i, _), value in zip(slots, vals, strict=True):
                 if isinstance(box, _Row):
@@ -366,8 +374,12 @@ class QPBuilder:
             ca.vertcat(zhi, ca.inf * ca.DM.ones(k)),
             self.mode, u_pass, ca.vertcat(self.overlap, all_finite), self.diag.vector(),
         ]  # fmt: skip
+        native = _native(function_name(self.name, "step"), inputs, outputs, self._calls)
+        held = [ph for _, _, phs in self._calls for ph in phs]
+        called = [v for fn, args, _ in self._calls for v in fn.call(args, False, True)]
         function = ca.Function(
-            function_name(self.name, "step"), inputs, outputs, list(STEP_INPUTS),
+            function_name(self.name, "step"), inputs,
+            ca.substitute(outputs, held, called) if held else outputs, list(STEP_INPUTS),
             list(STEP_OUTPUTS), FUNCTION_OPTIONS,
         )  # fmt: skip
         z = ca.SX.sym("z", nz)
@@ -381,8 +393,51 @@ class QPBuilder:
         return FilterStep(
             function, post_function, self.diag, post, self.n, q, nz, k, tuple(p_blocks),
             tuple(settings), tuple(r.name for r in self._rows), np.array(H, dtype=float),
-            tuple(self._parts),
+            tuple(self._parts), native,
         )  # fmt: skip
+
+
+def _native(name: str, inputs: list[ca.SX], outputs: list[ca.SX], calls: list[Any]) -> Any:
+    """The step as an MX Function (FilterStep.native), None without calls."""
+    if not calls or not all(e.sparsity().is_dense() for e in outputs):
+        return None
+    held = [ph for _, _, phs in calls for ph in phs]
+    mx = [ca.MX.sym(n, v.sparsity()) for n, v in zip(STEP_INPUTS, inputs, strict=True)]
+    results = []
+    for k, (fn, args, _) in enumerate(calls):
+        if not all(a.sparsity().is_dense() for a in args):
+            return None
+        results += fn.call(_as_mx(f"{name}_args{k}", inputs, mx, args))
+    values = _as_mx(f"{name}_core", [*inputs, *held], [*mx, *results], outputs)
+    return ca.Function(name, mx, values, list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+
+def _as_mx(name: str, sources: list[ca.SX], mx: list[Any], exprs: list[ca.SX]) -> list[Any]:
+    """Dense ``exprs`` in the symbols ``sources`` as MX in ``mx`` (the sources' MX
+    counterparts): entries that are one of those symbols are gathered through one index
+    table, the others computed by one SX Function of the sources (the same operations)."""
+    flat = [s.nz[k] for s in sources for k in range(s.nnz())]
+    where = {e.element_hash(): i for i, e in enumerate(flat)}
+    computed: list[ca.SX] = []
+    tables = []
+    for e in exprs:
+        table = []
+        for k in range(e.nnz()):
+            v = e.nz[k]
+            hit = where.get(v.element_hash()) if v.is_symbolic() else None
+            table.append(-1 - len(computed) if hit is None else hit)
+            if hit is None:
+                computed.append(v)
+        tables.append(table)
+    pool = ca.vertcat(*(ca.reshape(m.nz[:], m.nnz(), 1) for m in mx if m.nnz()))
+    if computed:
+        rest = ca.Function(name, sources, [ca.vertcat(*computed)], FUNCTION_OPTIONS)
+        pool = ca.vertcat(pool, rest.call(mx)[0])
+    out = []
+    for e, table in zip(exprs, tables, strict=True):
+        index = [len(flat) - 1 - j if j < 0 else j for j in table]
+        out.append(ca.reshape(pool[index], e.shape) if index else ca.MX(e.sparsity()))
+    return out
 
 
 def _masked(expr: ca.SX, mask: ca.SX, kind: str) -> ca.SX:
