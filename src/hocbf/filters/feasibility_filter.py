@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import partial
 from typing import Any
 
 import casadi as ca
@@ -26,7 +25,7 @@ from hocbf.errors import BoundsError
 from hocbf.filters.adaptive_gain import K_F_RULES, adaptive_k_F_expr
 from hocbf.filters.base import SafetyFilter, checked_flag, nonnegative, robust_repr
 from hocbf.filters.exact_gain import exact_k_F_expr, smallest_feasible_k_expr
-from hocbf.filters.remark2 import remark2_delta_expr
+from hocbf.filters.remark2 import remark2_fired, remark2_search
 from hocbf.filters.result import OnInfeasible
 from hocbf.filters.robust_rows import check_block_name, disturbance_inputs
 from hocbf.filters.step import QPBuilder
@@ -282,15 +281,9 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         source = feas.source
         t, x, p = builder.barrier_args(row)
         k_F0 = builder.setting(f"k_F0/{row.name}", self._k_F0, owner=self)
-        psi_source = psi_fn(t, x, p, ca.DM.ones(source.relative_degree), w)
-        delta, fired = remark2_delta_expr(
-            lambda d, t=t, x=x, p=p, fn=b_F_fn: fn(t, x, p, d, w, sym.lower, sym.upper),
-            source,
-            psi_source,
-            self.b_F_tol,
-            partial(builder.lazy, f"delta_{row.name}"),
+        delta, (a, c, b_F, drift, Lg_b_F, psi, b), fired = self._remark2(
+            builder, row.name, source, (t, x, p, w), terms, b_F_fn, psi_fn
         )
-        a, c, b_F, drift, Lg_b_F, psi, b = terms(t, x, p, delta, w, *sym.box)
         if self._switches is not None:
             tied, d_drift, d_Lg = self._switches[index](t, x, p, delta, *sym.box)
             drift, Lg_b_F, switched = best_tied_branch(
@@ -338,6 +331,32 @@ class FeasibilityGuaranteedFilter(SafetyFilter):
         builder.per_barrier("remark2", fired, "bool", scalar_if_one=True)
         builder.per_barrier("delta", delta)
         builder.per_barrier("weakened", weakened, "bool", scalar_if_one=True)
+
+    def _remark2(
+        self, builder: QPBuilder, name: str, source: HOCBF, head: tuple, terms: ca.Function,
+        b_F_fn: ca.Function, psi_fn: ca.Function,
+    ) -> tuple[ca.SX, tuple[ca.SX, ...], ca.SX]:  # fmt: skip
+        """(delta, the barrier's terms at delta, fired): Remark 2's scalings, ones unless
+        b_F <= b_F_tol. The search and the terms at its delta are one lazy term (evaluated
+        only where Remark 2 fires); elsewhere the terms at ones, computed anyway for b_F."""
+        (t, x, p, w), sym = head, builder.sym
+        m = source.relative_degree
+        ones = ca.DM.ones(m)
+        now = terms(t, x, p, ones, w, *sym.box)
+        fired = remark2_fired(now[2], self.b_F_tol)
+        delta = remark2_search(
+            lambda d: b_F_fn(t, x, p, d, w, sym.lower, sym.upper), source,
+            psi_fn(t, x, p, ones, w), self.b_F_tol, b_F_fn(t, x, p, ones, w, *sym.box[:2]),
+        )  # fmt: skip
+        then = terms(t, x, p, delta, w, *sym.box)
+        sizes = [ca.vec(v).numel() for v in now]
+        both = builder.lazy(
+            f"remark2_{name}", fired, ca.vertcat(delta, *map(ca.vec, then)),
+            ca.vertcat(ones, *map(ca.vec, now)),
+        )  # fmt: skip
+        parts = ca.vertsplit(both, list(np.cumsum([0, m, *sizes])))
+        values = tuple(ca.reshape(v, e.shape) for v, e in zip(parts[1:], now, strict=True))
+        return parts[0], values, fired
 
     def __repr__(self) -> str:
         return (

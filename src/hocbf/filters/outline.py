@@ -14,10 +14,10 @@ is checked at a random point (first and last member) before the lifted form is u
 A part may hold lazy terms (:class:`Lazy`, e.g. Remark 2's search): an expression needed
 only where a flag is 1. SX has no branch that skips work, so a lazy term becomes a call
 of a conditional (an MX Function around a CasADi ``Switch``) that evaluates the term's
-own Function only where the flag is 1 and returns the constant default elsewhere, in the
-VM and in the generated C alike. Lazy terms of one structure share one lifted Function
-too; their differing constants are passed to the call as literals, which the part's own
-lifting then reads from its input.
+own Function only where the flag is 1 and passes the default (computed in the part)
+through elsewhere, in the VM and in the generated C alike. Lazy terms of one structure
+share one lifted Function too; their differing constants are passed to the call as
+literals, which the part's own lifting then reads from its input.
 """
 
 from __future__ import annotations
@@ -33,17 +33,18 @@ _CONST, _INPUT, _OUTPUT, _CALL = ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_C
 
 @dataclass(frozen=True)
 class Lazy:
-    """``symbol`` stands for ``expr`` where ``flag`` is 1 and for ``default`` elsewhere;
-    ``expr`` is evaluated only where ``flag`` is 1 (``flag`` must be 0 or 1)."""
+    """``symbol`` stands for ``expr`` where ``flag`` is 1 and for ``default`` (an
+    expression of the same shape) elsewhere; ``expr`` is evaluated only where ``flag``
+    is 1 (``flag`` must be 0 or 1)."""
 
     symbol: ca.SX
     flag: ca.SX
     expr: ca.SX
-    default: np.ndarray  # a constant of expr's shape
+    default: ca.SX
 
     def eager(self) -> ca.SX:
         """The same value as one SX expression (every term evaluated)."""
-        return ca.if_else(self.flag, self.expr, ca.DM(self.default))
+        return ca.if_else(self.flag, self.expr, self.default)
 
 
 def _called(fn: ca.Function) -> dict[int, ca.Function]:
@@ -171,14 +172,17 @@ def _groups(
     return out
 
 
-def _conditional(fn: ca.Function, default: np.ndarray) -> ca.Function:
-    """(flag, fn's inputs) -> fn's one output where flag is 1, else ``default``; only the
-    branch taken is evaluated (a Switch inside an MX Function, which SX calls as a node)."""
+def _conditional(fn: ca.Function) -> ca.Function:
+    """(flag, fn's inputs, default) -> fn's one output where flag is 1, else default; only
+    the branch taken is evaluated (a Switch inside an MX Function, which SX calls as a
+    node; its branches take the same inputs)."""
     ins = [ca.SX.sym(f"i{i}", fn.sparsity_in(i)) for i in range(fn.n_in())]
-    fixed = ca.Function(f"{fn.name()}_default", ins, [ca.DM(default).reshape(fn.size_out(0))])
-    switch = ca.Function.if_else(f"{fn.name()}_switch", fn, fixed)
+    default = ca.SX.sym("default", fn.sparsity_out(0))
+    taken = ca.Function(f"{fn.name()}_taken", [*ins, default], fn.call(ins))
+    kept = ca.Function(f"{fn.name()}_default", [*ins, default], [default])
+    switch = ca.Function.if_else(f"{fn.name()}_switch", taken, kept)
     flag = ca.MX.sym("flag")
-    args = [ca.MX.sym(f"i{i}", fn.sparsity_in(i)) for i in range(fn.n_in())]
+    args = [ca.MX.sym(f"i{i}", s.sparsity()) for i, s in enumerate([*ins, default])]
     return ca.Function(f"{fn.name()}_lazy", [flag, *args], switch.call([flag, *args]))
 
 
@@ -187,18 +191,16 @@ def _lazy_calls(
 ) -> list[list[ca.SX]]:
     """Every part's expressions with its lazy symbols replaced by conditional calls."""
     lazies = [(i, lazy) for i, (_, _, own) in enumerate(parts) for lazy in own]
-    items = [(f"{parts[i][0]}_lazy{j}", [lazy.expr], lazy.default.tobytes())
-             for j, (i, lazy) in enumerate(lazies)]  # fmt: skip
+    items = [(f"{parts[i][0]}_lazy{j}", [lazy.expr], None) for j, (i, lazy) in enumerate(lazies)]
     subs: list[tuple[list[ca.SX], list[ca.SX]]] = [([], []) for _ in parts]
     for fn, members in _groups(common, items):
-        default = lazies[members[0][0]][1].default
-        cond = _conditional(fn, default)
+        cond = _conditional(fn)
         for index, member, constants in members:
             part, lazy = lazies[index]
             args = [lazy.flag, common, member]
             args += [] if constants is None else [ca.SX(ca.DM(constants))]
             subs[part][0].append(lazy.symbol)
-            subs[part][1].append(cond.call(args, False, True)[0])
+            subs[part][1].append(cond.call([*args, lazy.default], False, True)[0])
         functions.append(fn)
     return [ca.substitute(exprs, *sub) if sub[0] else exprs
             for (_, exprs, _), sub in zip(parts, subs, strict=True)]  # fmt: skip

@@ -7,8 +7,8 @@ The paper gives no magnitude for delta: we try powers of two (2, 4, ..., 2^10, o
 inverses) in that order and keep the first that brings b_F above the tolerance, else the
 best tried. The search is unrolled into a graph: every candidate is evaluated and the
 choice made with if_else, the same choice a loop would make. The step evaluates that graph
-only where Remark 2 fires (``select``: QPBuilder.lazy, a conditional call), so a step
-whose b_F are all above the tolerance costs one b_F per barrier, not 21.
+only where Remark 2 fires (QPBuilder.lazy, a conditional call), so a step whose b_F are
+all above the tolerance costs one b_F per barrier instead of all 10 m + 1.
 """
 
 from __future__ import annotations
@@ -22,41 +22,34 @@ from hocbf.core.barrier import HOCBF
 MAX_DOUBLINGS = 10
 
 
-Select = Callable[[ca.SX, ca.SX, ca.DM], ca.SX]
-
-
-def _eager(fired: ca.SX, delta: ca.SX, ones: ca.DM) -> ca.SX:
-    return ca.if_else(fired, delta, ones)
+def remark2_fired(base: ca.SX, tol: ca.SX) -> ca.SX:
+    """1 where Remark 2 fires: b_F(ones) = ``base`` <= tol, or NaN (``not b_F > tol``)."""
+    return ca.logic_not(base > tol)
 
 
 def remark2_delta_expr(
-    b_F_of: Callable[[ca.SX], ca.SX],
-    source: HOCBF,
-    psi: ca.SX,
-    tol: ca.SX,
-    select: Select = _eager,
+    b_F_of: Callable[[ca.SX], ca.SX], source: HOCBF, psi: ca.SX, tol: ca.SX
 ) -> tuple[ca.SX, ca.SX]:
-    """(delta (m,), fired): the scalings Remark 2 picks, ones unless b_F(ones) <= tol.
+    """(delta (m,), fired): the scalings Remark 2 picks, ones unless b_F(ones) <= tol
+    (every candidate evaluated; a step evaluates :func:`remark2_search` only where it
+    fires, filters/feasibility_filter.py).
 
     Args:
         b_F_of: delta (m,) -> b_F at the step's state with those scalings.
         source: the HOCBF b_F is derived from. psi: its (m,) chain at delta = ones.
         tol: Remark 2 fires when b_F <= tol (NaN fires too: ``not b_F > tol``).
-        select: (fired, the search's delta, ones) -> delta; by default one if_else, so
-            the search is evaluated at every step.
     """
-    m = source.relative_degree
-    ones = ca.DM.ones(m)
+    ones = ca.DM.ones(source.relative_degree)
     base = b_F_of(ones)
-    fired = ca.logic_not(base > tol)
-    return select(fired, _search(b_F_of, source, psi, tol, base), ones), fired
+    fired = remark2_fired(base, tol)
+    return ca.if_else(fired, remark2_search(b_F_of, source, psi, tol, base), ones), fired
 
 
-def _search(
+def remark2_search(
     b_F_of: Callable[[ca.SX], ca.SX], source: HOCBF, psi: ca.SX, tol: ca.SX, base: ca.SX
 ) -> ca.SX:
     """The scalings of eqs. (30)-(31) tried in order: the first with b_F > tol, else the
-    best tried (``base``: b_F at ones)."""
+    best tried (``base``: b_F at ones; arguments as :func:`remark2_delta_expr`)."""
     m = source.relative_degree
     ones = ca.DM.ones(m)
     best, best_value = ca.SX(ones), base

@@ -21,6 +21,7 @@ from hocbf.core.barrier import HOCBF
 from hocbf.core.system import function_name
 from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
+from hocbf.filters.native_step import native_step
 from hocbf.filters.outline import Lazy, call_parts
 from hocbf.qp.problem import ROW_NORM_FLOOR
 
@@ -223,18 +224,19 @@ class QPBuilder:
         self._must_be_finite.append(ca.vec(ca.SX(expr)))
 
     def lazy(self, name: str, flag: Any, expr: Any, default: Any) -> ca.SX:
-        """``expr`` where ``flag`` (0 or 1) is 1, else the constant ``default``; inside
-        :meth:`outlined` ``expr`` is evaluated only where ``flag`` is 1 (a conditional
-        call, filters/outline.py), elsewhere it is one expression, every term evaluated.
-        The values are the same either way."""
+        """``expr`` where ``flag`` (0 or 1) is 1, else ``default`` (of expr's shape);
+        inside :meth:`outlined` ``expr`` is evaluated only where ``flag`` is 1 (a
+        conditional call, filters/outline.py), elsewhere it is one expression, every term
+        evaluated. The values are the same either way."""
         expr = ca.SX(expr)
-        value = np.broadcast_to(np.asarray(default, dtype=float), expr.shape).copy()
-        symbol = ca.SX.sym(name, expr.shape)
-        lazy = Lazy(symbol, ca.SX(flag), expr, value)
+        default = ca.SX(default)
+        if default.shape != expr.shape:
+            raise DimensionError(f"lazy {name!r}: default {default.shape}, expr {expr.shape}")
+        lazy = Lazy(ca.SX.sym(name, expr.shape), ca.SX(flag), expr, default)
         if not self._outlining:
             return lazy.eager()
         self._lazy.append(lazy)
-        return symbol
+        return lazy.symbol
 
     # -- terms ---------------------------------------------------------------------------
     def add_variables(self, size: int, lower: Any, upper: Any, weight: Any, linear: Any) -> int:
@@ -303,13 +305,29 @@ class QPBuilder:
         self._lazy = []
 
     def _call_parts(self) -> None:
-        """Replace the outlined terms by the outputs of their called Functions."""
+        """Replace the outlined terms by the outputs of their called Functions. A part's
+        rows leave it as one (1, rows * width) output of their a's and one (rows, 1) of
+        their c's: the rows of a part (and of the parts mapped with it) are consecutive
+        in At and the bounds, so the native step copies them as one block each."""
         sym = self.sym
         common = ca.vertcat(sym.t, sym.x, sym.u_nom, *sym.box)
-        parts = [(name, [e for _, _, e in slots], lazy) for name, slots, lazy in self._pending]
+        parts, layouts = [], []
+        for name, slots, lazy in self._pending:
+            rows = [box for box, i, _ in slots if isinstance(box, _Row) and i == 0]
+            rest = [slot for slot in slots if not (isinstance(slot[0], _Row) and slot[1] < 2)]
+            packed = [ca.horzcat(*(r.unit[0] for r in rows)),
+                      ca.vertcat(*(r.unit[1] for r in rows))] if rows else []  # fmt: skip
+            parts.append((name, [*packed, *(e for _, _, e in rest)], lazy))
+            layouts.append((rows, rest))
         values, self._parts, self._calls = call_parts(common, parts)
-        for (_, slots, _), vals in zip(self._pending, values, strict=True):
-            for (box, i, _), value in zip(slots, vals, strict=True):
+        for (rows, rest), vals in zip(layouts, values, strict=True):
+            if rows:
+                width = vals[0].shape[1] // len(rows)
+                for j, row in enumerate(rows):
+                    a, c = vals[0][:, j * width : (j + 1) * width], vals[1][j]
+                    row.unit = (a, c, row.unit[2])  # type: ignore[index]
+                vals = vals[2:]
+            for (box, i, _), value in zip(rest, vals, strict=True):
                 if isinstance(box, _Row):
                     unit = list(box.unit)  # type: ignore[arg-type]
                     unit[i] = value
@@ -374,7 +392,10 @@ class QPBuilder:
             ca.vertcat(zhi, ca.inf * ca.DM.ones(k)),
             self.mode, u_pass, ca.vertcat(self.overlap, all_finite), self.diag.vector(),
         ]  # fmt: skip
-        native = _native(function_name(self.name, "step"), inputs, outputs, self._calls)
+        native = native_step(
+            function_name(self.name, "step"), inputs, outputs, self._calls, STEP_INPUTS,
+            STEP_OUTPUTS,
+        )  # fmt: skip
         held = [ph for _, _, phs in self._calls for ph in phs]
         called = [v for fn, args, _ in self._calls for v in fn.call(args, False, True)]
         function = ca.Function(
@@ -395,49 +416,6 @@ class QPBuilder:
             tuple(settings), tuple(r.name for r in self._rows), np.array(H, dtype=float),
             tuple(self._parts), native,
         )  # fmt: skip
-
-
-def _native(name: str, inputs: list[ca.SX], outputs: list[ca.SX], calls: list[Any]) -> Any:
-    """The step as an MX Function (FilterStep.native), None without calls."""
-    if not calls or not all(e.sparsity().is_dense() for e in outputs):
-        return None
-    held = [ph for _, _, phs in calls for ph in phs]
-    mx = [ca.MX.sym(n, v.sparsity()) for n, v in zip(STEP_INPUTS, inputs, strict=True)]
-    results = []
-    for k, (fn, args, _) in enumerate(calls):
-        if not all(a.sparsity().is_dense() for a in args):
-            return None
-        results += fn.call(_as_mx(f"{name}_args{k}", inputs, mx, args))
-    values = _as_mx(f"{name}_core", [*inputs, *held], [*mx, *results], outputs)
-    return ca.Function(name, mx, values, list(STEP_INPUTS), list(STEP_OUTPUTS))
-
-
-def _as_mx(name: str, sources: list[ca.SX], mx: list[Any], exprs: list[ca.SX]) -> list[Any]:
-    """Dense ``exprs`` in the symbols ``sources`` as MX in ``mx`` (the sources' MX
-    counterparts): entries that are one of those symbols are gathered through one index
-    table, the others computed by one SX Function of the sources (the same operations)."""
-    flat = [s.nz[k] for s in sources for k in range(s.nnz())]
-    where = {e.element_hash(): i for i, e in enumerate(flat)}
-    computed: list[ca.SX] = []
-    tables = []
-    for e in exprs:
-        table = []
-        for k in range(e.nnz()):
-            v = e.nz[k]
-            hit = where.get(v.element_hash()) if v.is_symbolic() else None
-            table.append(-1 - len(computed) if hit is None else hit)
-            if hit is None:
-                computed.append(v)
-        tables.append(table)
-    pool = ca.vertcat(*(ca.reshape(m.nz[:], m.nnz(), 1) for m in mx if m.nnz()))
-    if computed:
-        rest = ca.Function(name, sources, [ca.vertcat(*computed)], FUNCTION_OPTIONS)
-        pool = ca.vertcat(pool, rest.call(mx)[0])
-    out = []
-    for e, table in zip(exprs, tables, strict=True):
-        index = [len(flat) - 1 - j if j < 0 else j for j in table]
-        out.append(ca.reshape(pool[index], e.shape) if index else ca.MX(e.sparsity()))
-    return out
 
 
 def _masked(expr: ca.SX, mask: ca.SX, kind: str) -> ca.SX:
