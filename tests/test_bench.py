@@ -3,6 +3,7 @@
 import json
 
 from hocbf.bench.cases import CASES
+from hocbf.bench.scale import scale_slopes
 from hocbf.cli import main
 
 ROW_KEYS = {"problem", "problem_key", "filter", "implementation", "median_us", "p99_us", "build_s"}
@@ -43,7 +44,7 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert result["memory"]["steps"] == 1000 and result["memory"]["peak_rss_mb"] > 0
     assert [r["rows"] for r in result["scaling"]["rows"]] == [1, 3]
     shared = [(r["filter"], r["barriers"]) for r in result["scaling"]["barriers"]]
-    assert shared == [("plain", 1), ("feasibility", 1), ("plain", 4), ("feasibility", 4)]
+    assert shared == [("plain", 4), ("feasibility", 4), ("plain", 8), ("feasibility", 8)]
     assert all(
         r["instructions"] > 0 and r["daqp_median_us"] > 0 for r in result["scaling"]["barriers"]
     )
@@ -51,3 +52,15 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert [r["steps"] for r in simulated] == [200, 500]
     out = capsys.readouterr().out
     assert "targets:" in out and "x hocbf" in out
+
+
+def test_scale_slopes_read_linear_and_quadratic_growth():
+    # a cold start growing as N, instructions as N^2, a step cost 2 + N/8 us over daqp's 2
+    rows = [{"filter": "feasibility", "barriers": n, "cold_cpu_s": 0.1 * n,
+             "instructions": 3 * n * n, "median_us": 4.0 + n / 8, "daqp_median_us": 4.0}
+            for n in (16, 32, 64, 256)]  # fmt: skip
+    rows.append({**rows[0], "barriers": 4, "cold_cpu_s": 100.0})  # below n_min: not fitted
+    slopes = scale_slopes(rows)["feasibility"]
+    assert abs(slopes["cold_cpu_s"] - 1) < 1e-9
+    assert abs(slopes["instructions"] - 2) < 1e-9
+    assert abs(slopes["step_over_daqp_us"] - 1) < 1e-9

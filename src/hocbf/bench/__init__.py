@@ -80,9 +80,10 @@ def run_bench(
         ),
         "horizon": studies.scaling_horizon((0.2, 0.5) if quick else (1.0, 10.0, 30.0)),
         "barriers": scale.scale_rows(
-            (1, 4) if quick else (1, 4, 16, 64, 256), 30 if quick else 500
+            scale.COUNTS[:2] if quick else scale.COUNTS, 30 if quick else 500
         ),
     }
+    result["scaling"]["barrier_slopes"] = scale.scale_slopes(result["scaling"]["barriers"])
     result["targets"] += scale.scale_targets(result["scaling"]["barriers"])
     # The whole-run figures last: the 10-minute rollout runs in a child process on the
     # second core while ``hocbf reproduce`` runs in another.

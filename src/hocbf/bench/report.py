@@ -102,15 +102,18 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             f"  {r['rows']:5d} {r['median_us']:10.1f} {r['p99_us']:9.1f} "
             f"{r['general_median_us']:11.1f} {r['build_s']:8.2f}\n"
         )
-    w("scaling with the number of barriers (discs on a ring; cold compile, side by side):\n")
-    w(f"  {'filter':12s} {'N':>4s} {'instr':>6s} {'compile s':>9s} {'median us':>10s} "
-      f"{'daqp us':>8s} {'ratio':>6s}\n")  # fmt: skip
+    w("scaling with the number of barriers (discs on a ring; cold start, side by side):\n")
+    w(f"  {'filter':12s} {'N':>4s} {'instr':>6s} {'build cpu s':>11s} {'compile cpu s':>13s} "
+      f"{'median us':>10s} {'daqp us':>8s} {'ratio':>6s}\n")  # fmt: skip
     for r in result["scaling"].get("barriers", []):
         w(
             f"  {r['filter']:12s} {r['barriers']:4d} {r['instructions']:6d} "
-            f"{r['compile_s']:9.2f} {r['median_us']:10.1f} {r['daqp_median_us']:8.1f} "
-            f"{r['ratio']:6.2f}\n"
+            f"{r.get('build_cpu_s', float('nan')):11.2f} {r['compile_cpu_s']:13.2f} "
+            f"{r['median_us']:10.1f} {r['daqp_median_us']:8.1f} {r['ratio']:6.2f}\n"
         )
+    for kind, slopes in result["scaling"].get("barrier_slopes", {}).items():
+        w(f"  {kind}: log-log slope against N (1 = linear): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in slopes.items()) + "\n")  # fmt: skip
     w("scaling with the horizon (dt = 1 ms; after a warm-up run that builds the loop):\n")
     w(
         f"  {'loop':15s} {'problem':26s} {'horizon s':>9s} {'steps':>7s} {'wall s':>7s} "

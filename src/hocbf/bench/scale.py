@@ -2,9 +2,11 @@
 barriers N (discs on a ring, planar double integrator) for QP (13) and QP (20).
 
 Each row: the step's SX instruction count (its shared per-barrier parts included; this is
-repeatable where times are not), its cold compile time (an empty cache; wall and CPU,
-gcc included), the median ``flt.solve`` and the median ``daqp.solve`` on the same QPs
-(built beforehand), timed side by side.
+repeatable where times are not), the time to build the step (CasADi) and its cold
+compile time (an empty cache; wall and CPU, gcc included), the median ``flt.solve`` and
+the median ``daqp.solve`` on the same QPs (built beforehand), timed side by side. The
+256-disc target is on the cold start a user waits for: build and compile, CPU seconds
+(a loaded machine inflates the wall times several fold).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from hocbf.bench.timing import summary_us, time_calls
 
 # Issue 22's targets: QP (20) with 64 discs, and compile of 256 discs [us, s].
 FEAS64_STEP_US, FEAS64_COMPILE_S, N256_COMPILE_S = 20.0, 10.0, 30.0
+# The numbers of discs of a full run (a quick run takes the first two).
+COUNTS = (4, 8, 16, 32, 64, 128, 256)
 
 
 def _cpu_s() -> float:
@@ -60,10 +64,10 @@ def scale_row(kind: str, n: int, n_samples: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="hocbf-scale-") as cold:
         os.environ["HOCBF_CACHE_DIR"] = cold  # a cold compile: nothing cached
         try:
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), _cpu_s()
             flt = make(system, barriers, box, compile="jit")
             step = flt.step
-            build_s = time.perf_counter() - t0
+            build_s, build_cpu_s = time.perf_counter() - t0, _cpu_s() - cpu0
             t1, cpu1 = time.perf_counter(), _cpu_s()
             flt.solve(*args[0])
             compile_s, compile_cpu_s = time.perf_counter() - t1, _cpu_s() - cpu1
@@ -80,8 +84,9 @@ def scale_row(kind: str, n: int, n_samples: int) -> dict[str, Any]:
     ours, theirs = summary_us(np.concatenate(solve)), summary_us(np.concatenate(daqp_t))
     return {
         "filter": kind, "barriers": n, "rows": step.k, "instructions": step.n_instructions,
-        "parts": len(step.parts), "build_s": build_s, "compile_s": compile_s,
-        "compile_cpu_s": compile_cpu_s,
+        "parts": len(step.parts), "build_s": build_s, "build_cpu_s": build_cpu_s,
+        "compile_s": compile_s, "compile_cpu_s": compile_cpu_s,
+        "cold_cpu_s": build_cpu_s + compile_cpu_s,
         "median_us": ours["median_us"], "p99_us": ours["p99_us"],
         "daqp_median_us": theirs["median_us"],
         "ratio": ours["median_us"] / theirs["median_us"],
@@ -94,28 +99,52 @@ def scale_rows(counts: tuple[int, ...], n_samples: int) -> list[dict[str, Any]]:
 
 
 def scale_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Issue 22's targets on the rows that were run."""
+    """Issue 22's targets on the rows that were run (cold start: build + compile CPU)."""
     out = []
     for r in rows:
         if r["filter"] == "feasibility" and r["barriers"] == 64:
             out.append({"case": "QP (20), 64 discs: step", "statistic": "median_us",
                         "value_us": r["median_us"], "limit_us": FEAS64_STEP_US,
                         "met": bool(r["median_us"] <= FEAS64_STEP_US)})  # fmt: skip
-            out.append({"case": "QP (20), 64 discs: cold compile", "statistic": "compile_s",
-                        "value_s": r["compile_s"], "limit_s": FEAS64_COMPILE_S,
-                        "met": bool(r["compile_s"] <= FEAS64_COMPILE_S)})  # fmt: skip
+            out.append({"case": "QP (20), 64 discs: cold start", "statistic": "cold_cpu_s",
+                        "value_s": r["cold_cpu_s"], "limit_s": FEAS64_COMPILE_S,
+                        "met": bool(r["cold_cpu_s"] <= FEAS64_COMPILE_S)})  # fmt: skip
         if r["barriers"] == 256:
-            out.append({"case": f"{r['filter']}, 256 discs: cold compile",
-                        "statistic": "compile_s", "value_s": r["compile_s"],
+            out.append({"case": f"{r['filter']}, 256 discs: cold start",
+                        "statistic": "cold_cpu_s", "value_s": r["cold_cpu_s"],
                         "limit_s": N256_COMPILE_S,
-                        "met": bool(r["compile_s"] <= N256_COMPILE_S)})  # fmt: skip
+                        "met": bool(r["cold_cpu_s"] <= N256_COMPILE_S)})  # fmt: skip
     return out
 
 
-def plot_scale(rows: list[dict[str, Any]], path: str, main: dict[str, Any] | None = None) -> None:
-    """SX instructions, step time (with daqp.solve alone) and cold compile time against N,
-    both filters (log-log). ``main``: optional {filter: {"instructions": [(N, count)],
-    "compile": [(N, s)], "step": [(N, us)]}} of the one-inlined-function step to compare."""
+def scale_slopes(rows: list[dict[str, Any]], n_min: int = 16) -> dict[str, dict[str, float]]:
+    """Per filter, the log-log slope against N (N >= n_min) of the cold start (CPU), of
+    the step's instructions and of the step's cost above daqp.solve's: 1 is linear,
+    above 1 superlinear."""
+    out: dict[str, dict[str, float]] = {}
+    for kind in sorted({r["filter"] for r in rows}):
+        own = sorted((r["barriers"], r) for r in rows if r["filter"] == kind)
+        own = [(n, r) for n, r in own if n >= n_min]
+        if len(own) < 2:
+            continue
+        n = np.log([b for b, _ in own])
+        over = [max(r["median_us"] - r["daqp_median_us"], 1e-3) for _, r in own]
+        out[kind] = {
+            "cold_cpu_s": float(np.polyfit(n, np.log([r["cold_cpu_s"] for _, r in own]), 1)[0]),
+            "instructions": float(np.polyfit(n, np.log([r["instructions"] for _, r in own]), 1)[0]),
+            "step_over_daqp_us": float(np.polyfit(n, np.log(over), 1)[0]),
+        }  # fmt: skip
+    return out
+
+
+def plot_scale(
+    rows: list[dict[str, Any]], path: str, main: dict[str, Any] | None = None,
+    main_label: str = "before",
+) -> None:  # fmt: skip
+    """SX instructions, step time (with daqp.solve alone) and cold start (build + compile
+    CPU) against N, both filters (log-log). ``main``: optional {filter: {"instructions":
+    [(N, count)], "compile": [(N, s)], "step": [(N, us)]}} of another step to compare,
+    labelled ``main_label``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,7 +153,7 @@ def plot_scale(rows: list[dict[str, Any]], path: str, main: dict[str, Any] | Non
     fig, axes = plt.subplots(1, 3, figsize=(12.0, 3.6))
     panels = (("instructions", "instructions", "SX instructions"),
               ("median_us", "step", "flt.solve median [us]"),
-              ("compile_s", "compile", "cold compile [s]"))  # fmt: skip
+              ("cold_cpu_s", "compile", "cold start: build + compile [CPU s]"))  # fmt: skip
     for kind, color in (("plain", "C0"), ("feasibility", "C1")):
         own = sorted((r["barriers"], r) for r in rows if r["filter"] == kind)
         n = [b for b, _ in own]
@@ -135,7 +164,7 @@ def plot_scale(rows: list[dict[str, Any]], path: str, main: dict[str, Any] | Non
             if pts:
                 m = np.array(pts, dtype=float)
                 ax.loglog(m[:, 0], m[:, 1], "s--", color=color, alpha=0.5,
-                          label=f"{label}, main (one inlined function)")  # fmt: skip
+                          label=f"{label}, {main_label}")  # fmt: skip
         axes[1].loglog(n, [r["daqp_median_us"] for _, r in own], "x:", color=color,
                        label=f"{label}: daqp.solve alone")  # fmt: skip
     for ax, (_, _, what) in zip(axes, panels, strict=True):
