@@ -228,8 +228,8 @@ class QPBuilder:
         inside :meth:`outlined` ``expr`` is evaluated only where ``flag`` is 1 (a
         conditional call, filters/outline.py), elsewhere it is one expression, every term
         evaluated. The values are the same either way."""
-        expr = ca.SX(expr)
-        default = ca.SX(default)
+        # dense: a structural zero (an input a row does not read) is a 0 in the call
+        expr, default = ca.densify(ca.SX(expr)), ca.densify(ca.SX(default))
         if default.shape != expr.shape:
             raise DimensionError(f"lazy {name!r}: default {default.shape}, expr {expr.shape}")
         lazy = Lazy(ca.SX.sym(name, expr.shape), ca.SX(flag), expr, default)
