@@ -67,11 +67,11 @@ def test_shared_step_equals_each_barrier_alone(make):
                     np.testing.assert_array_equal(got[want.size * i : want.size * (i + 1)], want)
 
 
-def _inlined_step(monkeypatch, make, system, bars):
+def _inlined_step(monkeypatch, make, system, bars, **options):
     """The step built as one function: no parts, Remark 2's search an if_else."""
     with monkeypatch.context() as m:
         m.setattr(hocbf.filters.step.QPBuilder, "outlined", lambda self, name: nullcontext())
-        return make(system, bars, BOX, compile="vm").step
+        return make(system, bars, BOX, compile="vm", **options).step
 
 
 def _step_inputs(step, rng, n_states):
@@ -109,3 +109,24 @@ def test_lazy_remark2_step_equals_the_inlined_step(monkeypatch, which, compile):
         n_fired = int(np.sum(diag.decode(fn.outputs[8])["remark2"]))
         fired, quiet = fired + n_fired, quiet + (n_fired == 0)
     assert fired > 20 and quiet > 20
+
+
+def test_lazy_remark2_robust_step_equals_the_inlined_step(monkeypatch):
+    # the robust rows of a wall (b = 1 - x_0: L_g b_F has a structural zero) and discs
+    # under a matched disturbance: the lazy term's values are the one-function step's
+    system = double_integrator(2)
+    wall = hocbf.HOCBF(system, lambda x: 1.0 - x[0], [hocbf.Linear(2.0), hocbf.Linear(3.0)],
+                       "wall")  # fmt: skip
+    bars = [wall, *_discs(system, 3)]
+    options = {"disturbance": hocbf.Disturbance(np.array([0.6, 0.6]))}
+    make = hocbf.FeasibilityGuaranteedFilter
+    ref = _inlined_step(monkeypatch, make, system, bars, **options)
+    step = make(system, bars, BOX, compile="vm", **options).step
+    assert any("lazy" in f.name() for f in step.parts)
+    fired = 0
+    for args in _step_inputs(step, np.random.default_rng(2), 100):
+        want, got = ref.function.call(args), step.function.call(args)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(np.asarray(g, dtype=float), np.asarray(w, dtype=float))
+        fired += int(np.sum(step.diagnostics.decode(np.ravel(np.asarray(got[8])))["remark2"]))
+    assert fired > 10
