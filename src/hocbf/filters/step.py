@@ -21,7 +21,8 @@ from hocbf.core.barrier import HOCBF
 from hocbf.core.system import function_name
 from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
-from hocbf.filters.outline import call_parts
+from hocbf.filters.native_step import native_step
+from hocbf.filters.outline import Lazy, call_parts
 from hocbf.qp.measure import row_scale
 
 STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
@@ -89,6 +90,12 @@ class FilterStep:
         row_names: k labels.
         hessian: (nz, nz) the cost Hessian H, constant (the weight and the extra
             variables' weights are fixed at construction); the step also outputs it.
+        parts: the Functions ``function`` calls (outlined per-barrier terms).
+        native: None, or the same step as an MX Function for the C compiler: the parts'
+            calls, then the rest of the step (SX) on their outputs. Its C copies the
+            parts' outputs as blocks, where the SX step's C held every output of every
+            part in a local of one function (gcc was superlinear in the barriers on it).
+            The arithmetic is the SX step's, operation for operation.
     """
 
     function: ca.Function
@@ -104,6 +111,7 @@ class FilterStep:
     row_names: tuple[str, ...]
     hessian: np.ndarray
     parts: tuple[ca.Function, ...] = ()
+    native: ca.Function | None = None
 
     @property
     def n_params(self) -> int:
@@ -171,9 +179,11 @@ class QPBuilder:
         self._per_barrier: dict[str, _PerBarrier] = {}
         self._post: list[tuple[str, str, Callable[[ca.SX], Any], bool]] = []
         self._must_be_finite: list[ca.SX] = []
-        self._pending: list[tuple[str, list[tuple[Any, int, ca.SX]]]] = []
+        self._pending: list[tuple[str, list[tuple[Any, int, ca.SX]], list[Lazy]]] = []
         self._parts: list[ca.Function] = []
+        self._calls: list[Any] = []  # (Function, arguments, placeholders of its outputs)
         self._outlining = False
+        self._lazy: list[Lazy] = []
 
     # -- inputs --------------------------------------------------------------------------
     def params(self, name: str, size: int) -> ca.SX:
@@ -211,6 +221,21 @@ class QPBuilder:
         """A quantity the step decides with (a Type-2 activation edge): NaN or inf there
         makes the step FAILED, like non-finite QP data."""
         self._must_be_finite.append(ca.vec(ca.SX(expr)))
+
+    def lazy(self, name: str, flag: Any, expr: Any, default: Any) -> ca.SX:
+        """``expr`` where ``flag`` (0 or 1) is 1, else ``default`` (of expr's shape);
+        inside :meth:`outlined` ``expr`` is evaluated only where ``flag`` is 1 (a
+        conditional call, filters/outline.py), elsewhere it is one expression, every term
+        evaluated. The values are the same either way."""
+        # dense: a structural zero (an input a row does not read) is a 0 in the call
+        expr, default = ca.densify(ca.SX(expr)), ca.densify(ca.SX(default))
+        if default.shape != expr.shape:
+            raise DimensionError(f"lazy {name!r}: default {default.shape}, expr {expr.shape}")
+        lazy = Lazy(ca.SX.sym(name, expr.shape), ca.SX(flag), expr, default)
+        if not self._outlining:
+            return lazy.eager()
+        self._lazy.append(lazy)
+        return lazy.symbol
 
     # -- terms ---------------------------------------------------------------------------
     def add_variables(self, size: int, lower: Any, upper: Any, weight: Any, linear: Any) -> int:
@@ -258,7 +283,7 @@ class QPBuilder:
             return
         n_rows, n_finite = len(self._rows), len(self._must_be_finite)
         n_parts = {key: len(e.parts) for key, e in self._per_barrier.items()}
-        self._outlining = True
+        self._outlining, self._lazy = True, []
         try:
             yield
         finally:
@@ -275,16 +300,33 @@ class QPBuilder:
         slots += [(self._must_be_finite, i, self._must_be_finite[i])
                   for i in range(n_finite, len(self._must_be_finite))]  # fmt: skip
         if slots:
-            self._pending.append((function_name(self.name, name), slots))
+            self._pending.append((function_name(self.name, name), slots, self._lazy))
+        self._lazy = []
 
     def _call_parts(self) -> None:
-        """Replace the outlined terms by the outputs of their called Functions."""
+        """Replace the outlined terms by the outputs of their called Functions. A part's
+        rows leave it as one (1, rows * width) output of their a's and one (rows, 1) of
+        their c's: the rows of a part (and of the parts mapped with it) are consecutive
+        in At and the bounds, so the native step copies them as one block each."""
         sym = self.sym
         common = ca.vertcat(sym.t, sym.x, sym.u_nom, *sym.box)
-        parts = [(name, [e for _, _, e in slots]) for name, slots in self._pending]
-        values, self._parts = call_parts(common, parts)
-        for (_, slots), vals in zip(self._pending, values, strict=True):
-            for (box, i, _), value in zip(slots, vals, strict=True):
+        parts, layouts = [], []
+        for name, slots, lazy in self._pending:
+            rows = [box for box, i, _ in slots if isinstance(box, _Row) and i == 0]
+            rest = [slot for slot in slots if not (isinstance(slot[0], _Row) and slot[1] < 2)]
+            packed = [ca.horzcat(*(r.unit[0] for r in rows)),
+                      ca.vertcat(*(r.unit[1] for r in rows))] if rows else []  # fmt: skip
+            parts.append((name, [*packed, *(e for _, _, e in rest)], lazy))
+            layouts.append((rows, rest))
+        values, self._parts, self._calls = call_parts(common, parts)
+        for (rows, rest), vals in zip(layouts, values, strict=True):
+            if rows:
+                width = vals[0].shape[1] // len(rows)
+                for j, row in enumerate(rows):
+                    a, c = vals[0][:, j * width : (j + 1) * width], vals[1][j]
+                    row.unit = (a, c, row.unit[2])  # type: ignore[index]
+                vals = vals[2:]
+            for (box, i, _), value in zip(rest, vals, strict=True):
                 if isinstance(box, _Row):
                     unit = list(box.unit)  # type: ignore[arg-type]
                     unit[i] = value
@@ -349,8 +391,15 @@ class QPBuilder:
             ca.vertcat(zhi, ca.inf * ca.DM.ones(k)),
             self.mode, u_pass, ca.vertcat(self.overlap, all_finite), self.diag.vector(),
         ]  # fmt: skip
+        native = native_step(
+            function_name(self.name, "step"), inputs, outputs, self._calls, STEP_INPUTS,
+            STEP_OUTPUTS,
+        )  # fmt: skip
+        held = [ph for _, _, phs in self._calls for ph in phs]
+        called = [v for fn, args, _ in self._calls for v in fn.call(args, False, True)]
         function = ca.Function(
-            function_name(self.name, "step"), inputs, outputs, list(STEP_INPUTS),
+            function_name(self.name, "step"), inputs,
+            ca.substitute(outputs, held, called) if held else outputs, list(STEP_INPUTS),
             list(STEP_OUTPUTS), FUNCTION_OPTIONS,
         )  # fmt: skip
         z = ca.SX.sym("z", nz)
@@ -364,7 +413,7 @@ class QPBuilder:
         return FilterStep(
             function, post_function, self.diag, post, self.n, q, nz, k, tuple(p_blocks),
             tuple(settings), tuple(r.name for r in self._rows), np.array(H, dtype=float),
-            tuple(self._parts),
+            tuple(self._parts), native,
         )  # fmt: skip
 
 
