@@ -82,13 +82,6 @@ class Disturbance:
             )
         return self
 
-    def direction(self, expr: ca.SX, system: ControlAffineSystem) -> ca.SX:
-        """The row vector v with  d/dt expr = (disturbance-free part) + v . d:  L_g expr
-        (1, q) when matched, d expr / dx (1, n) when unmatched."""
-        if self.matched:
-            return system.lie_g(expr)
-        return ca.jacobian(expr, system.x)
-
     def worst(self, v: ca.SX, w: Any) -> ca.SX:
         """min over the admissible d of v . d, for v (1, m); ``w`` = [d_hat; e] (2m,)
         (symbols of the parameter block, or :meth:`values` when not estimated)."""

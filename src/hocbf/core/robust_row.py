@@ -27,6 +27,14 @@ Lipschitz, so the chain holds almost everywhere along a trajectory, which the co
 lemma needs). The chain must keep u out of psi_0..psi_{m-2} (checked, RelativeDegreeError).
 
 Then ISSf adds |a|^2 / epsilon(psi_{m-1}) and the sampled-data margin L v dt to c.
+
+A row on any scalar V(x) (a braking function, a sampled value along a backup flow, a chain
+level written by the filter itself) is :func:`robust_row`: V' = grad V (f + g u) + v . d,
+v = the row's u-coefficient a (matched: d enters where u does) or grad V (unmatched), so
+the row holds for every admissible d iff a @ u >= c - min_d v . d = c + |v| . bound. It
+needs no relative degree: where a vanishes (part of the set), a matched d adds nothing
+there and an unmatched one still gets its margin. :class:`RobustBarrier` states its rows
+through it; :func:`worst_rate` is the margin of a chain level.
 """
 
 from __future__ import annotations
@@ -44,6 +52,36 @@ from hocbf.core.sampled_data import SampledData
 from hocbf.core.symbolic import is_structurally_zero
 from hocbf.core.system import ControlAffineSystem, function_name
 from hocbf.errors import ArgumentTypeError, DimensionError, RelativeDegreeError
+
+
+def worst_rate(dist: Disturbance | None, expr: ca.SX, x: ca.SX, g: ca.SX, w: Any) -> ca.SX:
+    """min over the admissible d of d's part of d/dt expr(x): v = (d expr/dx) g (1, q) when
+    matched, d expr/dx (1, n) when unmatched; 0 without a disturbance. ``x`` (n, 1) the
+    symbols d acts on, ``g`` (n, q) the input matrix in them, ``w`` = [d_hat; e]."""
+    if dist is None:
+        return ca.SX(0.0)
+    grad = ca.jacobian(expr, x)
+    return dist.worst(ca.mtimes(grad, g) if dist.matched else grad, w)
+
+
+def robust_row(
+    dist: Disturbance | None, a: Any, c: Any, w: Any, gradient: Any = None
+) -> tuple[Any, Any]:
+    """(a, c') of the row a @ u >= c on a scalar V, robust to ``dist``: c' = c - min_d v . d.
+
+    Args:
+        a: (1, q) or (q, 1): the row's coefficient of the plant's u (it may vanish).
+        c: the row's constant. w: [d_hat; e] (symbols or :meth:`Disturbance.values`).
+        gradient: (1, n) d V / dx, read only for an unmatched disturbance (v = gradient);
+            matched, v = a.
+    """
+    if dist is None:
+        return a, c
+    if dist.matched:
+        return a, c - dist.worst(a, w)
+    if gradient is None:
+        raise ValueError("robust_row: an unmatched disturbance needs the row's gradient")
+    return a, c - dist.worst(gradient, w)
 
 
 @dataclass(frozen=True)
@@ -115,7 +153,7 @@ class RobustBarrier:
         dist = robust.disturbance
         psi, a, c = list(barrier.psi_exprs), barrier.a_expr, barrier.c_expr
         if dist is not None and dist.matched:
-            c = c - dist.worst(a, self.w)
+            a, c = robust_row(dist, a, c, self.w)
         elif dist is not None:
             psi, a, c = self._unmatched_chain(dist)
         if row_terms and robust.issf is not None:
@@ -137,17 +175,17 @@ class RobustBarrier:
 
     def rate_worst(self, expr: ca.SX) -> ca.SX:
         """min over the admissible d of d's part of d/dt expr (0 without a disturbance)."""
-        dist = self.robust.disturbance
-        if dist is None:
-            return ca.SX(0.0)
-        return dist.worst(dist.direction(expr, self._barrier.system), self.w)
+        system = self._barrier.system
+        return worst_rate(self.robust.disturbance, expr, system.x, system.g_expr, self.w)
 
     def _unmatched_chain(self, dist: Disturbance) -> tuple[list[ca.SX], ca.SX, ca.SX]:
         bar = self._barrier
         system, m = bar.system, bar.relative_degree
         delta, alphas = bar.delta, bar.alphas
         if m == 1:  # the row's own c (a closed-form b_D keeps its closed form)
-            return [bar.b_expr], bar.a_expr, bar.c_expr - self.rate_worst(bar.b_expr)
+            grad = ca.jacobian(bar.b_expr, system.x)
+            a, c = robust_row(dist, bar.a_expr, bar.c_expr, self.w, grad)
+            return [bar.b_expr], a, c
         psi = [bar.b_expr]
         for i in range(1, m):
             prev = psi[-1]

@@ -8,6 +8,12 @@ expressions. With h_j the safety constraints and h_B the backup set:
 
     d/dt h_j(phi(tau_i, x)) = grad h_j(phi_i) Q_i (f(x) + g(x) u) >= -alpha(h_j(phi_i)),  i = 1..N
     d/dt h_B(phi(T, x))     = grad h_B(phi_N) Q_N (f(x) + g(x) u) >= -alpha_B(h_B(phi_N))
+
+With ``disturbance=`` each of these rows is made robust by the one statement
+:func:`hocbf.core.robust_row.robust_row`: V_i(x) = h_j(phi(tau_i, x)) is a function of the
+current state, d acts on x' now, so d's part of V_i' is v . d with v = grad V_i g = the
+row's u-coefficient (matched) or grad V_i = grad h_j(phi_i) Q_i (unmatched): d reaches the
+prediction through the flow's sensitivity Q_i.
 """
 
 from __future__ import annotations
@@ -21,11 +27,14 @@ import casadi as ca
 from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear, check_class_k
 from hocbf.core.compiled import CompileMode
+from hocbf.core.disturbance import Disturbance
+from hocbf.core.robust_row import robust_row
 from hocbf.core.symbolic import to_sx
 from hocbf.core.system import ControlAffineSystem, function_name
 from hocbf.errors import ArgumentTypeError, DimensionError
-from hocbf.filters.base import SafetyFilter, checked_flag, positive
+from hocbf.filters.base import SafetyFilter, checked_flag, positive, robust_repr
 from hocbf.filters.result import OnInfeasible
+from hocbf.filters.robust_rows import disturbance_inputs
 from hocbf.filters.step import QPBuilder
 
 
@@ -55,6 +64,19 @@ class BackupCBFFilter(SafetyFilter):
         alpha, alpha_backup: extended class-K functions of the rows [1/s] (default
             Linear(1.0); alpha_backup defaults to alpha).
 
+        disturbance: a :class:`hocbf.Disturbance` the rows must reject, or None. Every
+            row's constant gets + |v_i| . bound (estimated: - v_i . d_hat + |v_i| . e), the
+            exact worst case of d in V_i' at x (v_i above). What it guarantees: while the
+            robust QP stays feasible, every sampled V_i >= 0 (and h_B(phi(T, x)) >= 0) is
+            forward invariant for every admissible d, so h >= 0 at the samples of the
+            predicted nominal backup flow; h(x) itself is safe when the start sample is in
+            (``include_start=True``, or h_B(phi(T, x)) >= 0 with S_B inside {h >= 0}, up
+            to the sampling error as without d). What it does not: feasibility. The
+            argument that u_b keeps S_I (the flow's time shift) fails under d, so u_b no
+            longer satisfies the robust rows in general, and nothing here makes S_B
+            robustly invariant; infeasible steps are certified and reported as usual. It
+            is no bound on how far the disturbed backup flow strays from the predicted one.
+
     ``info`` per step: ``b`` (n_h,) h at x, ``h_implicit``, ``h_backup`` (h_B at phi(T)),
     ``backup_in_box`` and the common entries.
     """
@@ -79,8 +101,11 @@ class BackupCBFFilter(SafetyFilter):
         on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
         compile: CompileMode | str = "auto",
         weight: Any = None,
+        disturbance: Disturbance | None = None,
     ) -> None:
-        super().__init__(system, bounds, weight, solver, on_infeasible, compile, "backup_qp")
+        super().__init__(
+            system, bounds, weight, solver, on_infeasible, compile, "backup_qp", disturbance
+        )
         self.horizon = positive("horizon", horizon)
         self.n_samples = _count("n_samples", n_samples)
         self.substeps = _count("substeps", substeps)
@@ -123,6 +148,7 @@ class BackupCBFFilter(SafetyFilter):
         s = builder.sym
         values, J, f, g, hs, outside = self._terms(s.x, s.lower, s.upper)
         A, drift = ca.mtimes(J, g), ca.mtimes(J, f)
+        dist, w = self.disturbance, disturbance_inputs(builder, self.robustness)
         k, m = values.numel(), self.n_constraints
         j = None
         if self.decay_weight is not None:  # omega >= 0 scales every alpha, cost (omega - 1)^2
@@ -133,10 +159,12 @@ class BackupCBFFilter(SafetyFilter):
             alpha = (self.alpha_backup if i == k - 1 else self.alpha)(values[i])
             sample = i // m + (0 if self.include_start else 1)
             label = "backup_set" if i == k - 1 else f"flow{sample}.{i % m}"
+            c = -drift[i] if j is not None else -alpha - drift[i]
+            a, c = robust_row(dist, A[i, :], c, w, J[i, :])
             if j is None:
-                builder.add_row(A[i, :], -alpha - drift[i], f"backup:{label}")
+                builder.add_row(a, c, f"backup:{label}")
             else:
-                builder.add_row(A[i, :], -drift[i], f"backup:{label}", w={j: alpha})
+                builder.add_row(a, c, f"backup:{label}", w={j: alpha})
         builder.per_barrier("b", hs, masked=False)
         builder.diag.add("h_implicit", ca.mmin(values), scalar=True)
         builder.diag.add("h_backup", values[k - 1], scalar=True)
@@ -145,7 +173,8 @@ class BackupCBFFilter(SafetyFilter):
     def __repr__(self) -> str:
         return (
             f"BackupCBFFilter({self.barrier_name!r}, horizon={self.horizon:g}, "
-            f"n_samples={self.n_samples}, substeps={self.substeps}, solver={self.solver!r})"
+            f"n_samples={self.n_samples}, substeps={self.substeps}, solver={self.solver!r}"
+            f"{robust_repr(self)})"
         )
 
 

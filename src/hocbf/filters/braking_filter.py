@@ -8,6 +8,10 @@ the braking term enters with a minus sign:
 
 is h while h' >= 0 and, while approaching (h' < 0), the least value h reaches when
 braking at h'' = a_max until h' = 0. One first-order CBF row on H joins the QP.
+
+With ``disturbance=`` the row on H is made robust by the one statement
+:func:`hocbf.core.robust_row.robust_row` (docs/robustness.md): H is a function of x, so
+its row needs no relative degree, and where h' >= 0 (L_g H = 0) a matched d adds nothing.
 """
 
 from __future__ import annotations
@@ -21,10 +25,13 @@ from hocbf.core.barrier import HOCBF
 from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear, check_class_k
 from hocbf.core.compiled import CompileMode
+from hocbf.core.disturbance import Disturbance
+from hocbf.core.robust_row import robust_row
 from hocbf.core.system import ControlAffineSystem, function_name
 from hocbf.errors import ArgumentTypeError
-from hocbf.filters.base import SafetyFilter, positive
+from hocbf.filters.base import SafetyFilter, positive, robust_repr
 from hocbf.filters.result import OnInfeasible
+from hocbf.filters.robust_rows import disturbance_inputs
 from hocbf.filters.step import QPBuilder
 
 
@@ -60,6 +67,17 @@ class BrakingCBFFilter(SafetyFilter):
         alpha: extended class-K function of the row on H (1/s), default Linear(1.0).
         name: the barrier's name (row and messages).
 
+        disturbance: a :class:`hocbf.Disturbance` the row on H must reject, or None. The
+            row gets  + |v| . bound  on its constant (estimated: - v . d_hat + |v| . e),
+            v = L_g H = the row's u-coefficient (matched) or grad H (unmatched), the exact
+            worst case of d in H' at x. Then {H >= 0} is forward invariant for every
+            admissible d while the QP is feasible. Feasibility needs a_max to be a braking
+            bound under the disturbance too: matched, L_f^2 h + max_{u in U} L_g L_f h u
+            - |L_g L_f h| . bound >= a_max (``braking_margin`` stays the nominal one).
+            Unmatched, the row on {h' >= 0} has no u and asks h' + alpha(h) >= |grad h| .
+            bound there: near the boundary with h' ~ 0 no input can meet it (certified
+            infeasible), a limit of H, not of the margin.
+
     ``info`` per step: ``b`` (h), ``H``, ``h_dot``, ``braking_margin`` and the common
     entries.
     """
@@ -76,8 +94,12 @@ class BrakingCBFFilter(SafetyFilter):
         on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
         compile: CompileMode | str = "auto",
         weight: Any = None,
+        *,
+        disturbance: Disturbance | None = None,
     ) -> None:
-        super().__init__(system, bounds, weight, solver, on_infeasible, compile, "braking_qp")
+        super().__init__(
+            system, bounds, weight, solver, on_infeasible, compile, "braking_qp", disturbance
+        )
         if not callable(h):
             raise ArgumentTypeError(f"h must be a callable x -> scalar, got {h!r}")
         self.a_max = positive("a_max", a_max)
@@ -87,18 +109,23 @@ class BrakingCBFFilter(SafetyFilter):
         x = system.x
         value = self.barrier.value_function(0.0, x, ca.SX(0, 1))
         h_dot = system.lie_f(value)
-        self._terms = ca.Function(
-            function_name(name, "braking_terms"), [x],
-            [value, h_dot, system.lie_f(h_dot), system.lie_g(h_dot)],
-        )  # fmt: skip
+        terms = [value, h_dot, system.lie_f(h_dot), system.lie_g(h_dot)]
+        if disturbance is not None and not disturbance.matched:  # grad H (1, n)
+            terms.append(ca.jacobian(self._H(value, h_dot), x))
+        self._terms = ca.Function(function_name(name, "braking_terms"), [x], terms)
         self._freeze()
 
+    def _H(self, h: ca.SX, h_dot: ca.SX) -> ca.SX:
+        return h - ca.fmin(h_dot, 0.0) ** 2 / (2.0 * self.a_max)
+
     def add_terms(self, builder: QPBuilder) -> None:
-        h, h_dot, Lf2, LgLf = self._terms(builder.sym.x)
+        h, h_dot, Lf2, LgLf, *grad_H = self._terms(builder.sym.x)
         d = ca.fmin(h_dot, 0.0)
-        H = h - d**2 / (2.0 * self.a_max)
+        H = self._H(h, h_dot)
         a = -(d / self.a_max) * LgLf
         c = -self.alpha(H) - h_dot + (d / self.a_max) * Lf2
+        w = disturbance_inputs(builder, self.robustness)
+        a, c = robust_row(self.disturbance, a, c, w, *grad_H)
         builder.add_row(a, c, f"braking:{self.barrier.name}")
         lo, hi = builder.sym.lower, builder.sym.upper
         LgLf_col = ca.vec(LgLf)
@@ -113,5 +140,5 @@ class BrakingCBFFilter(SafetyFilter):
     def __repr__(self) -> str:
         return (
             f"BrakingCBFFilter(barrier={self.barrier.name!r}, a_max={self.a_max:g}, "
-            f"alpha={self.alpha}, solver={self.solver!r})"
+            f"alpha={self.alpha}, solver={self.solver!r}{robust_repr(self)})"
         )

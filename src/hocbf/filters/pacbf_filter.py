@@ -25,13 +25,16 @@ import numpy as np
 from hocbf.core.bounds import InputBounds
 from hocbf.core.class_k import Linear, check_class_k
 from hocbf.core.compiled import CompileMode
+from hocbf.core.disturbance import Disturbance
+from hocbf.core.robust_row import Robustness, robust_row, worst_rate
 from hocbf.core.symbolic import is_structurally_zero, to_sx
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import ArgumentTypeError, DimensionError, RelativeDegreeError
 from hocbf.filters.adapted_state import GainStateController, augmented_box, augmented_system
-from hocbf.filters.base import SafetyFilter, checked_weight, positive
+from hocbf.filters.base import SafetyFilter, checked_weight, positive, robust_repr
 from hocbf.filters.clf import CLF
 from hocbf.filters.result import OnInfeasible
+from hocbf.filters.robust_rows import disturbance_inputs
 from hocbf.filters.step import QPBuilder
 
 DEFAULT_P2_WEIGHT = 1e6
@@ -67,6 +70,17 @@ class PACBFFilter(SafetyFilter):
         solver, on_infeasible, compile: see :class:`~hocbf.filters.base.SafetyFilter`;
         weight: W (q, q) of the plant's input.
 
+        disturbance: a :class:`hocbf.Disturbance` of the plant (matched: size q, in the
+            plant's u; unmatched: size n, on the plant's x'; p_1' = nu is not disturbed),
+            or None. Matched: d reaches only the last level, and the PACBF row gets
+            + |a_u| . bound (a_u its plant-input coefficient). Unmatched: the chain is the
+            robust one of docs/robustness.md with the adapted gain in place,
+            psi_i = L_f psi_{i-1} - |grad_x psi_{i-1}| . bound + gain_i alpha_i(psi_{i-1}),
+            and the row gets + |grad_x psi_{m-1}| . bound; a chain whose margins reach the
+            inputs before level m-1 is refused (RelativeDegreeError). Both through the
+            one statement :mod:`hocbf.core.robust_row`; safety holds for every admissible
+            d along a feasible QP sequence, as the nominal PACBF's does for d = 0.
+
     ``info`` per step: ``b`` (1,), ``psi`` (m,), ``p1``; post: ``p2``, ``nu``.
     """
 
@@ -94,6 +108,8 @@ class PACBFFilter(SafetyFilter):
         on_infeasible: OnInfeasible | str = OnInfeasible.FALLBACK,
         compile: CompileMode | str = "auto",
         weight: Any = None,
+        *,
+        disturbance: Disturbance | None = None,
     ) -> None:
         if not isinstance(system, ControlAffineSystem):
             raise TypeError(f"PACBFFilter: system must be a ControlAffineSystem, got {system!r}")
@@ -141,8 +157,39 @@ class PACBFFilter(SafetyFilter):
         box = augmented_box(bounds, lo, hi)
         aug = augmented_system(system, 1, f"{system.name}+p")
         super().__init__(aug, box, W, solver, on_infeasible, compile, "pacbf_qp")
-        self._h = ca.Function("pacbf_h", [system.x], [expr])
+        # the disturbance is the plant's (checked against it), not the augmented system's
+        self.robustness = Robustness.checked(system, disturbance, None, None)
+        self.disturbance = disturbance
+        self._terms = self._chain(ca.Function("pacbf_h", [system.x], [expr]))
         self._freeze()
+
+    def _chain(self, h: ca.Function) -> ca.Function:
+        """(x_a, w) -> (a (1, q + 1), drift, alpha_m, psi (m,), v): the (robust) PACBF
+        chain in the augmented state; v the row's d-coefficient for an unmatched d
+        (grad_x psi_{m-1}), else a's plant columns."""
+        aug, n, q, m = self.system, self.plant.n_states, self.plant.n_controls, self.relative_degree
+        xa, dist = aug.x, self.disturbance
+        unmatched = dist is not None and not dist.matched
+        w = ca.SX.sym("w", self.robustness.n_w)
+        x, g = xa[:n], aug.g_expr[:n, :q]  # d acts on the plant's part only
+        psi = [h(x)]
+        for i in range(1, m):
+            gain = xa[n] if i == m - 1 else 1.0
+            level = aug.lie_f(psi[-1])
+            if unmatched:
+                level = level + worst_rate(dist, psi[-1], x, g, w)
+            psi.append(level + gain * self.alphas[i - 1](psi[-1]))
+            if unmatched and i < m - 1 and not is_structurally_zero(aug.lie_g(psi[-1])):
+                raise RelativeDegreeError(
+                    f"PACBFFilter: under an unmatched disturbance the robust chain's psi_{i} "
+                    "depends on the inputs (its margin |grad psi| . bound does); use a matched "
+                    "disturbance or a barrier whose gradient norm does not reach the inputs"
+                )
+        last = psi[-1]
+        a = aug.lie_g(last)
+        v = ca.jacobian(last, x) if unmatched else a[:, :q]
+        outs = [a, aug.lie_f(last), self.alphas[m - 1](last), ca.vertcat(*psi), v]
+        return ca.Function("pacbf_terms", [xa, w], outs)
 
     def initial_state(self, x0: Any) -> np.ndarray:
         """(x0, p0): the augmented system's initial state."""
@@ -160,26 +207,19 @@ class PACBFFilter(SafetyFilter):
         return super().with_bounds(bounds)
 
     def add_terms(self, builder: QPBuilder) -> None:
-        aug, n, q = self.system, self.plant.n_states, self.plant.n_controls
-        xa = aug.x
-        p1, m = xa[n], self.relative_degree
-        psi = [self._h(xa[:n])]
-        for i in range(1, m):
-            gain = p1 if i == m - 1 else 1.0
-            psi.append(aug.lie_f(psi[-1]) + gain * self.alphas[i - 1](psi[-1]))
-        last = psi[-1]
-        a, drift, alpha_m = aug.lie_g(last), aug.lie_f(last), self.alphas[m - 1](last)
-        terms = ca.Function("pacbf_terms", [xa], [a, drift, alpha_m, ca.vertcat(*psi)])
-        a, drift, alpha_m, psi_v = terms(builder.sym.x)
+        n, q = self.plant.n_states, self.plant.n_controls
+        w = disturbance_inputs(builder, self.robustness)
+        a, drift, alpha_m, psi_v, v = self._terms(builder.sym.x, w)
         p1 = builder.sym.x[n]
+        c = -drift - self.p2_ref * alpha_m
+        _, c = robust_row(self.disturbance, a[:, :q], c, w, v)
         if self.p2_weight is None:
-            builder.add_row(a, -drift - self.p2_ref * alpha_m, f"pacbf:{self.barrier_name}")
+            builder.add_row(a, c, f"pacbf:{self.barrier_name}")
         else:
             # p_2 = p2_ref + e / sqrt(p2_weight) with e of unit weight: the same QP, its
             # Hessian free of the weight's scale (DAQP failed on 2e12 next to 2)
             r = float(np.sqrt(self.p2_weight))
             j = builder.add_variables(1, -r * self.p2_ref, ca.inf, 1.0, 0.0)
-            c = -drift - self.p2_ref * alpha_m
             builder.add_row(a, c, f"pacbf:{self.barrier_name}", w={j: alpha_m / r})
             builder.post("p2", "float", lambda z: self.p2_ref + z[q + 1 + j] / r, scalar=True)
         e_nu = ca.DM.zeros(1, q + 1)
@@ -208,7 +248,8 @@ class PACBFFilter(SafetyFilter):
     def __repr__(self) -> str:
         return (
             f"PACBFFilter({self.barrier_name!r}, m={self.relative_degree}, p0={self.p0:g}, "
-            f"p_range=[{self.p_min:g}, {self.p_max:g}], solver={self.solver!r})"
+            f"p_range=[{self.p_min:g}, {self.p_max:g}], solver={self.solver!r}"
+            f"{robust_repr(self)})"
         )
 
 
