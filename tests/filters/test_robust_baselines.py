@@ -103,6 +103,19 @@ def first_rows(filters, x, nu):
     return [(q.A[0], q.c[0]) for q in (f.build_qp(0.0, x, np.zeros(nu)) for f in filters)]
 
 
+@pytest.mark.parametrize(("make", "state", "q", "aug"), MAKERS)
+def test_the_estimated_block_with_no_estimate_equals_the_declared_bound(make, state, q, aug):
+    bound = np.linspace(0.2, 0.5, q)
+    fixed, est = make(Disturbance(bound)), make(Disturbance(bound, estimated=True))
+    assert est.parameters == {"disturbance": 2 * q}
+    block = np.concatenate([np.zeros(q), bound])
+    for _ in range(20):
+        x, u_nom = state(), RNG.uniform(-3, 3, q + aug)
+        a, b = fixed.solve(0.0, x, u_nom), est.solve(0.0, x, u_nom, params=block)
+        assert a.status is b.status
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-12)
+
+
 def unscale(A_row, a_true):
     """The step's row scale s (a_true / s = A_row): 1 for a zero row."""
     top = np.abs(A_row).max()

@@ -63,19 +63,16 @@ class BackupCBFFilter(SafetyFilter):
             ``substeps`` steps with ``substeps`` > 1).
         alpha, alpha_backup: extended class-K functions of the rows [1/s] (default
             Linear(1.0); alpha_backup defaults to alpha).
-
         disturbance: a :class:`hocbf.Disturbance` the rows must reject, or None. Every
             row's constant gets + |v_i| . bound (estimated: - v_i . d_hat + |v_i| . e), the
             exact worst case of d in V_i' at x (v_i above). What it guarantees: while the
             robust QP stays feasible, every sampled V_i >= 0 (and h_B(phi(T, x)) >= 0) is
             forward invariant for every admissible d, so h >= 0 at the samples of the
-            predicted nominal backup flow; h(x) itself is safe when the start sample is in
-            (``include_start=True``, or h_B(phi(T, x)) >= 0 with S_B inside {h >= 0}, up
-            to the sampling error as without d). What it does not: feasibility. The
-            argument that u_b keeps S_I (the flow's time shift) fails under d, so u_b no
-            longer satisfies the robust rows in general, and nothing here makes S_B
-            robustly invariant; infeasible steps are certified and reported as usual. It
-            is no bound on how far the disturbed backup flow strays from the predicted one.
+            predicted backup flow (between samples as without d: the sampling gap stays).
+            What it does not: feasibility. The argument that u_b keeps S_I (the flow's
+            time shift) fails under d, nothing here makes S_B robustly invariant, and the
+            margin is no bound on how far the disturbed backup flow strays from the
+            predicted one; infeasible steps are certified and reported as usual.
 
     ``info`` per step: ``b`` (n_h,) h at x, ``h_implicit``, ``h_backup`` (h_B at phi(T)),
     ``backup_in_box`` and the common entries.

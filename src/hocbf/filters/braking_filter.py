@@ -66,7 +66,6 @@ class BrakingCBFFilter(SafetyFilter):
         a_max: the braking bound on h'' ([h] / s^2), finite > 0.
         alpha: extended class-K function of the row on H (1/s), default Linear(1.0).
         name: the barrier's name (row and messages).
-
         disturbance: a :class:`hocbf.Disturbance` the row on H must reject, or None. The
             row gets  + |v| . bound  on its constant (estimated: - v . d_hat + |v| . e),
             v = L_g H = the row's u-coefficient (matched) or grad H (unmatched), the exact
