@@ -85,3 +85,19 @@ def test_the_backup_cbf_exports_and_equals_the_python_filter(tmp_path):
     flt = pe.backup_filter(n_samples=10)  # 21 rows: a small build
     rows = random_rows(flt, np.random.default_rng(7), 300, np.array([0.6, 1.2]))
     assert compare(flt, rows, tmp_path, "backup") > 200
+
+
+@needs_cc
+def test_the_robust_braking_and_pacbf_export_and_equal_the_python_filters(tmp_path):
+    # disturbance= is a term of the step Function: the C step carries the margin too
+    plane = double_integrator(2)
+    box = hocbf.InputBounds([-2.0, -2.0], [2.0, 2.0])
+    disc = lambda x: x[0] ** 2 + x[1] ** 2 - 1  # noqa: E731
+    unmatched = hocbf.Disturbance([0.1, 0.1, 0.3, 0.3], matched=False)
+    flt = hocbf.BrakingCBFFilter(plane, disc, box, a_max=3.0, disturbance=unmatched)
+    rows = random_rows(flt, np.random.default_rng(2), 300, np.array([3, 3, 2, 2]))
+    assert compare(flt, rows, tmp_path, "braking_d") > 150
+    flt = hocbf.PACBFFilter(plane, disc, box, disturbance=hocbf.Disturbance([0.3, 0.3]))
+    rows = random_rows(flt, np.random.default_rng(3), 300, np.array([3, 3, 2, 2, 1]))
+    rows[:, 5] = np.abs(rows[:, 5])  # p_1 >= 0
+    assert compare(flt, rows, tmp_path, "pacbf_d", atol=1e-9) > 150
