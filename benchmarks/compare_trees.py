@@ -149,13 +149,15 @@ MEASURES = {
     "export_cmake": measure_export_cmake,
 }
 TREES = ("this", "reference")
-# row -> (label, the child's statistic, unit)
+# row -> (measurement, label, statistic, unit)
 ROWS = {
-    "solve": ("arm QP (55) flt.solve, 3,000 states", "median_us", "us"),
-    "rollout": (f"hocbf.rollout case 1, {ROLLOUT_STEPS:,} steps", "median_ms", "ms"),
-    "export_make": ("exported C step, Makefile build", "median_ns", "ns"),
-    "export_cmake": ("exported C step, CMake build", "median_ns", "ns"),
-    "study": ("hocbf study studies/arm.toml (2,000 x 7), 1 worker", "wall_s", "s"),
+    "solve": ("solve", "arm QP (55) flt.solve, 3,000 states", "median_us", "us"),
+    "rollout": ("rollout", f"hocbf.rollout case 1, {ROLLOUT_STEPS:,} steps", "median_ms", "ms"),
+    "export_make": ("export_make", "exported C step, Makefile build", "median_ns", "ns"),
+    "export_cmake": ("export_cmake", "exported C step, CMake build", "median_ns", "ns"),
+    "study": ("study", "hocbf study studies/arm.toml (2,000 x 7), wall", "wall_s", "s"),
+    # on a shared core the wall time counts other processes' time slices; CPU does not
+    "study_cpu": ("study", "hocbf study studies/arm.toml (2,000 x 7), CPU", "cpu_s", "s"),
 }
 
 
@@ -206,8 +208,8 @@ def run_study(src: str, spec: Path, core: int | None, timeout: float) -> dict[st
 def summarise(rounds: dict[str, dict[str, list[dict[str, Any]]]]) -> list[dict[str, Any]]:
     """Per row: the medians over rounds of both trees and their ratio this / reference."""
     table = []
-    for name, (label, stat, unit) in ROWS.items():
-        trees = rounds.get(name)
+    for name, (source, label, stat, unit) in ROWS.items():
+        trees = rounds.get(source)
         if not trees:
             continue
         row: dict[str, Any] = {"row": name, "label": label, "unit": unit}
@@ -234,7 +236,7 @@ def markdown(table: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--reference", required=True, help="src/ of the tree to compare with")
+    parser.add_argument("--reference", help="src/ of the tree to compare with")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--study-rounds", type=int, default=2, help="0: no study row")
     parser.add_argument("--study", type=Path, default=HERE / "studies" / "arm.toml")
@@ -242,7 +244,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--core", type=int, default=1 if (os.cpu_count() or 1) > 1 else 0)
     parser.add_argument("--timeout", type=float, default=900.0)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--table-from", type=Path, help="print the table of a saved --json")
     args = parser.parse_args(argv)
+    if args.table_from:
+        print(markdown(summarise(json.loads(args.table_from.read_text())["rounds"])))
+        return 0
+    if args.reference is None:
+        parser.error("--reference is required (except with --table-from)")
     trees = {"this": str(HERE / "src"), "reference": str(Path(args.reference).resolve())}
     rounds: dict[str, dict[str, list[dict[str, Any]]]] = {}
     loads = [os.getloadavg()]
