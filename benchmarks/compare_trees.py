@@ -46,7 +46,8 @@ import importlib.util, json, sys
 spec = importlib.util.spec_from_file_location("compare_trees_here", sys.argv[1])
 mod = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(mod)
-print(json.dumps(mod.MEASURES[sys.argv[2]]()))
+import hocbf
+print(json.dumps({**mod.MEASURES[sys.argv[2]](), "hocbf": hocbf.__file__}))
 """
 
 
@@ -182,7 +183,11 @@ def run_measure(src: str, name: str, core: int | None, timeout: float) -> dict[s
             return {"timeout_s": timeout}
     if out.returncode != 0:
         return {"error": out.stderr.strip()[-800:]}
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if not Path(result["hocbf"]).resolve().is_relative_to(Path(src).resolve()):
+        # an installed hocbf answered instead of the tree asked for
+        return {"error": f"hocbf imported from {result['hocbf']}, not from {src}"}
+    return result
 
 
 def run_study(src: str, spec: Path, core: int | None, timeout: float) -> dict[str, Any]:
