@@ -37,6 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hocbf.core.c_source import inline_min_max
 from hocbf.core.cache_file import (
     DamagedLibraryError,
     OpenLibrary,
@@ -77,6 +78,7 @@ __all__ = [
     "CompileMode",
     "CompiledFunction",
     "NativeCode",
+    "check_extra",
     "compile_native",
 ]
 
@@ -118,9 +120,12 @@ class CompiledFunction:
         inputs, outputs: optional arrays to use as buffers (None entries are allocated),
             so that one Function can write straight into another consumer's memory. Each
             must be a C-contiguous float64 array with ``nnz`` entries.
+        driver, extra: C code and Functions compiled into the same library
+            (:func:`compile_native`); load their entry points from ``native.load_path``.
 
     Attributes:
         compiled: True when the C code is in use.
+        native: its :class:`NativeCode` when compiled, else None.
     """
 
     def __init__(
@@ -129,6 +134,8 @@ class CompiledFunction:
         compile: CompileMode | str = "auto",
         inputs: Sequence[np.ndarray | None] = (),
         outputs: Sequence[np.ndarray | None] = (),
+        driver: str = "",
+        extra: Sequence[ca.Function] = (),
     ) -> None:
         mode = CompileMode.parse(compile)
         for i in range(function.n_in()):
@@ -141,11 +148,12 @@ class CompiledFunction:
         self.inputs = _buffers(inputs, [function.nnz_in(i) for i in range(function.n_in())])
         self.outputs = _buffers(outputs, [function.nnz_out(j) for j in range(function.n_out())])
         self.compiled = False
+        self.native: NativeCode | None = None
         impl = function
         if mode is not CompileMode.VM:
-            native = compile_native(function, mode)
+            native = compile_native(function, mode, driver=driver, extra=extra)
             if native is not None:
-                impl, self.compiled = native.function, True
+                impl, self.compiled, self.native = native.function, True, native
         self._impl = impl  # the buffer refers to it: keep it alive
         self._buffer, self.evaluate = impl.buffer()
         for i, arr in enumerate(self.inputs):
@@ -329,7 +337,7 @@ def library_path(
         generator.add(renamed)
         for fn in extra:
             generator.add(fn)
-        source = generator.dump() + driver
+        source = inline_min_max(generator.dump()) + driver
         cflags, lflags = extra_flags(source)
         parts = (CACHE_FORMAT, source, compiler, *FLAGS, *cflags, *lflags)
         digest = hashlib.sha256("\0".join(parts).encode())
@@ -434,3 +442,10 @@ def _check_against_vm(
     for j, (w, g) in enumerate(zip(want, got, strict=True)):
         if w.shape != g.shape or not np.allclose(g, w, rtol=1e-9, atol=1e-12, equal_nan=True):
             raise CompileError(f"compiled output {j} differs from the virtual machine")
+
+
+def check_extra(native: NativeCode, function: ca.Function) -> None:
+    """One of ``extra`` Functions compiled into ``native``'s library (under its own name)
+    agrees with the VM at a seeded random point, or :class:`CompileError`."""
+    loaded = ca.external(function.name(), str(native.load_path))
+    _check_against_vm(function, loaded)

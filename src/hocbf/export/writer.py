@@ -13,6 +13,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from hocbf.core.c_source import inline_min_max
 from hocbf.errors import DimensionError
 from hocbf.export.contract import ExportError, StepShape, check_step, diag_layout
 from hocbf.export.daqp_locate import DaqpLocation, locate_daqp
@@ -234,7 +235,9 @@ def _generate_casadi(functions: list[ca.Function], stem: str) -> dict[str, bytes
         gen.add(fn)
     with tempfile.TemporaryDirectory(prefix="hocbf-export-") as tmp:
         gen.generate(tmp + "/")
-        return {f"{stem}{ext}": (Path(tmp) / f"{stem}{ext}").read_bytes() for ext in (".c", ".h")}
+        files = {f"{stem}{ext}": (Path(tmp) / f"{stem}{ext}").read_bytes() for ext in (".c", ".h")}
+    files[f"{stem}.c"] = inline_min_max(files[f"{stem}.c"].decode()).encode()
+    return files
 
 
 def _vector(value: Any, size: int, what: str, default: float) -> np.ndarray:

@@ -18,6 +18,15 @@ import numpy as np
 from hocbf.core.compiled import CompiledFunction, CompileMode
 from hocbf.core.symbolic import as_vector
 from hocbf.errors import InfeasibleQPError, NonFiniteInputError
+from hocbf.filters.fused_step import (
+    FAILED_CALL,
+    NON_FINITE,
+    NOT_ACTIVE,
+    OVERLAP,
+    TRUSTED,
+    FusedStep,
+    glue,
+)
 from hocbf.filters.result import FilterResult, OnInfeasible
 from hocbf.filters.step import FilterStep
 from hocbf.qp import QP, QPSolution, QPStatus, closest_least_violation, solve_qp
@@ -52,8 +61,13 @@ class StepDriver:
         # the C compiler gets the MX form (block copies of the parts' outputs), the VM
         # the SX step (no MX node overhead); the values are the same
         native = step.native if mode is not CompileMode.VM and step.native else step.function
+        # with DAQP on the direct call, the step's library also holds the one C call of
+        # step, DAQP and verdict (filters/fused_step.py)
+        fuse = solver == "daqp" and qp._direct is not None and FUSED
+        verdict = qp._check.function
         self.fn = CompiledFunction(native, mode, inputs=(None,) * 8 + (settings,),
-                                   outputs=outputs)  # fmt: skip
+                                   outputs=outputs, driver=glue(verdict) if fuse else "",
+                                   extra=(verdict,) if fuse else ())  # fmt: skip
         (self.t, self.x, self.u_nom, self.lower, self.upper, *self.rates, self.p, _) = (
             self.fn.inputs
         )
@@ -67,7 +81,14 @@ class StepDriver:
         # read at every step: looked up once here
         self._daqp = solver == "daqp"
         self._x_shape, self._u_shape = self.x.shape, self.u_nom.shape
+        self._x_mv, self._u_mv, self._t_mv = map(memoryview, (self.x, self.u_nom, self.t))
         self._evaluate, self._u_is_z = self.fn.evaluate, step.nz == step.q
+        self._fused_step, self._fused = None, None
+        if fuse and self.fn.compiled:
+            self._fused_step = FusedStep(self.fn, qp)  # holds the tables the call reads
+            self._fused = self._fused_step.call
+            qp._raw = None  # solution() reads the direct call's flag and iterations
+            self._verdict = qp._check.outputs[0]
 
     @property
     def compiled(self) -> bool:
@@ -84,25 +105,30 @@ class StepDriver:
         or infinite x or u_nom (the step's finite flag covers them, so the check costs
         nothing on a finite step).
         """
-        # the fast path only for float64 arrays: a complex one would lose its imaginary part
-        if x.__class__ is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
-            self.x[:] = x
-        else:
-            self.x[:] = as_vector(x, self._x_shape[0], "x")
-        if u_nom.__class__ is np.ndarray and u_nom.dtype is _F64 and u_nom.shape == self._u_shape:
-            self.u_nom[:] = u_nom
-        else:
-            self.u_nom[:] = as_vector(u_nom, self._u_shape[0], "u_nom")
-        self.t[0] = t
-        if self.varying:
-            self._write_bounds(t)
-        if p is not None and p is not self.p:  # SafetyFilter.solve writes self.p itself
-            self.p[:] = p
+        self._write(t, x, u_nom, p)
         self._evaluate()
         flags = self.flags.tolist()
         if flags[1] < 0.5:
             self.check_inputs()
         return flags
+
+    def _write(self, t: float, x: Any, u_nom: Any, p: np.ndarray | None) -> None:
+        """Write the step's inputs into its buffers."""
+        # the fast path only for float64 arrays: a complex one would lose its imaginary part
+        # (through memoryviews: half the cost of a NumPy slice assignment, the same copy)
+        if x.__class__ is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
+            self._x_mv[:] = x
+        else:
+            self.x[:] = as_vector(x, self._x_shape[0], "x")
+        if u_nom.__class__ is np.ndarray and u_nom.dtype is _F64 and u_nom.shape == self._u_shape:
+            self._u_mv[:] = u_nom
+        else:
+            self.u_nom[:] = as_vector(u_nom, self._u_shape[0], "u_nom")
+        self._t_mv[0] = t
+        if self.varying:
+            self._write_bounds(t)
+        if p is not None and p is not self.p:  # SafetyFilter.solve writes self.p itself
+            self.p[:] = p
 
     def check_inputs(self) -> None:
         """NonFiniteInputError if x or u_nom holds NaN or inf (after a non-finite step)."""
@@ -117,19 +143,34 @@ class StepDriver:
         ``info`` is decoded when first read (:meth:`FilterResult.deferred`) from copies of
         this step's diagnostics, so the buffers are free for the next step.
         """
-        overlap, finite = self.evaluate(t, x, u_nom, p)
+        outcome, overlap = FAILED_CALL, False
+        if self._fused is not None:  # the same tests in C, on the same buffers
+            self._write(t, x, u_nom, p)
+            code = self._fused()
+            if code >= 0:
+                outcome, overlap = code & ~OVERLAP, bool(code & OVERLAP)
+            if outcome == NON_FINITE:
+                self.check_inputs()
+        if outcome == FAILED_CALL:
+            flags = self.evaluate(t, x, u_nom, p)
+            overlap = flags[0] > 0.5
+            outcome = (NON_FINITE if flags[1] < 0.5 else
+                       NOT_ACTIVE if self.mode.item() < 0.5 else _SOLVE)  # fmt: skip
         diag = self.diag.copy()
-        if finite < 0.5:
+        if outcome == NON_FINITE:
             z, status, common = self._non_finite()
-        elif self.mode.item() < 0.5:
+        elif outcome == NOT_ACTIVE:
             z = np.zeros(self.step.nz)
             z[: self.step.q] = self.u_pass
             status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
-        elif self._daqp and (z := self.qp.solve_point()) is not None:
+        elif outcome == TRUSTED:  # DAQP's point passed the verdict: clipped to the box
+            self.qp.residual = self._verdict.item(0)
+            z, status, common = self.qp._clipped.copy(), QPStatus.OPTIMAL, self.qp.residual
+        elif outcome == _SOLVE and self._daqp and (z := self.qp.solve_point()) is not None:
             status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
-        else:
+        else:  # UNTRUSTED (the fused call's DAQP answer) or no verified optimum
             z, status, common = self._unsolved(policy)
-        if overlap > 0.5:  # Type-2 overlap: the QP's own status stays in qp_status
+        if overlap:  # Type-2 overlap: the QP's own status stays in qp_status
             status = QPStatus.OVERLAP
         post = None
         if self.post is not None:
@@ -220,6 +261,9 @@ def interpret(
 
 
 _F64 = np.dtype(np.float64)
+_SOLVE = -2  # the Python path's outcome: DAQP and the verdict still to run
+# False: the step, DAQP and the verdict called one by one from Python (tests compare the two)
+FUSED = True
 
 
 def unconstrained_in_box(qp: QP) -> np.ndarray:
