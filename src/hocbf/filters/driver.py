@@ -88,7 +88,9 @@ class StepDriver:
             self._fused_step = FusedStep(self.fn, qp)  # holds the tables the call reads
             self._fused = self._fused_step.call
             qp._raw = None  # solution() reads the direct call's flag and iterations
-            self._verdict = qp._check.outputs[0]
+            self._verdict, self._clipped = qp._check.outputs
+        # u is z and no post diagnostics: a trusted step returns the clipped point itself
+        self._plain = self.post is None and self._u_is_z
 
     @property
     def compiled(self) -> bool:
@@ -147,6 +149,10 @@ class StepDriver:
         if self._fused is not None:  # the same tests in C, on the same buffers
             self._write(t, x, u_nom, p)
             code = self._fused()
+            if code == TRUSTED and self._plain:  # the common step: a verified optimum
+                diag, z = self.diag.copy(), self._clipped.copy()
+                self.qp.residual = residual = self._verdict.item(0)
+                return FilterResult.deferred(z, _OPTIMAL, self._info, (diag, residual, None))
             if code >= 0:
                 outcome, overlap = code & ~OVERLAP, bool(code & OVERLAP)
             if outcome == NON_FINITE:
@@ -165,7 +171,7 @@ class StepDriver:
             status, common = QPStatus.NOT_ACTIVE, _NOT_ACTIVE
         elif outcome == TRUSTED:  # DAQP's point passed the verdict: clipped to the box
             self.qp.residual = self._verdict.item(0)
-            z, status, common = self.qp._clipped.copy(), QPStatus.OPTIMAL, self.qp.residual
+            z, status, common = self._clipped.copy(), QPStatus.OPTIMAL, self.qp.residual
         elif outcome == _SOLVE and self._daqp and (z := self.qp.solve_point()) is not None:
             status, common = QPStatus.OPTIMAL, self.qp.residual  # the verified optimum
         else:  # UNTRUSTED (the fused call's DAQP answer) or no verified optimum
@@ -261,6 +267,7 @@ def interpret(
 
 
 _F64 = np.dtype(np.float64)
+_OPTIMAL = QPStatus.OPTIMAL
 _SOLVE = -2  # the Python path's outcome: DAQP and the verdict still to run
 # False: the step, DAQP and the verdict called one by one from Python (tests compare the two)
 FUSED = True
