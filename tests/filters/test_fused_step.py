@@ -107,3 +107,14 @@ def test_type2_not_active_and_overlap(monkeypatch):
                rng.uniform(-3, 3, 2)) for _ in range(2000)]  # fmt: skip
     seen = same_results(fused, plain, states)
     assert {QPStatus.OVERLAP, QPStatus.NOT_ACTIVE, QPStatus.OPTIMAL} <= seen
+
+
+def test_remark2_search_is_a_conditional_in_the_c_step():
+    """The step's instruction count holds Remark 2's search once, as a lazy part, and its
+    C (the export's and the cache's) calls it under a branch on the fired flag."""
+    from hocbf.core.compiled import library_path
+
+    step = arm_filters()["QP (55)"]().step
+    assert len(step.lazy_parts) == 1 and 0 < step.n_lazy_instructions < step.n_instructions
+    source = library_path(step.function, find_compiler())[1]
+    assert source.count("if (arg[0] ? casadi_to_int(*arg[0]) : 0)") == 1  # CasADi's Switch

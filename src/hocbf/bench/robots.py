@@ -67,6 +67,7 @@ def panda_rows(n: int) -> list[dict[str, Any]]:
         row = {
             "robot": "panda7", "filter": name, "build_s": build_s, "compile_s": compile_s,
             "compiled": flt.compiled, "instructions": flt.step.n_instructions,
+            "instructions_lazy": flt.step.n_lazy_instructions,
             "median_us": float(1e6 * median), "p99_us": float(1e6 * np.percentile(step_times, 99)),
             "target_us": target, "daqp_median_us": float(1e6 * daqp_median),
             "daqp_ratio": float(median / daqp_median),

@@ -211,7 +211,7 @@ Call = tuple[ca.Function, list[ca.SX], list[ca.SX]]  # (Function, arguments, pla
 
 def call_parts(
     common: ca.SX, parts: list[tuple[str, list[ca.SX], list[Lazy]]]
-) -> tuple[list[list[ca.SX]], list[ca.Function], list[Call]]:
+) -> tuple[list[list[ca.SX]], list[ca.Function], list[Call], int]:
     """Each part's expressions as outputs of a called Function: parts of one structure
     become one Function mapped over them (``common``: the step symbols every part may
     read, passed once; each part's other symbols and its differing constants, per part).
@@ -219,10 +219,12 @@ def call_parts(
 
     Returns the values of every part's expressions, in placeholder symbols (one per
     output of a call), the Functions called (their instruction counts make up the
-    step's) and the calls, each (Function, its arguments, its outputs' placeholders).
+    step's), the calls, each (Function, its arguments, its outputs' placeholders), and
+    how many of the Functions (the first) are lazy terms, evaluated only where flagged.
     """
     functions: list[ca.Function] = []
     exprs = _lazy_calls(common, parts, functions)
+    n_lazy = len(functions)
     items = [(name, e, None) for (name, _, _), e in zip(parts, exprs, strict=True)]
     values: list[list[ca.SX]] = [[] for _ in parts]
     calls: list[Call] = []
@@ -241,7 +243,7 @@ def call_parts(
         outs = [_columns(v, n) for v in calls[-1][2]]
         for j, (index, *_) in enumerate(members):
             values[index] = [out[j] for out in outs]
-    return values, functions, calls
+    return values, functions, calls, n_lazy
 
 
 def _placeholders(fn: ca.Function, k: int) -> list[ca.SX]:

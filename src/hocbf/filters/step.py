@@ -96,6 +96,8 @@ class FilterStep:
             parts' outputs as blocks, where the SX step's C held every output of every
             part in a local of one function (gcc was superlinear in the barriers on it).
             The arithmetic is the SX step's, operation for operation.
+        lazy_parts: the parts that are lazy terms (:meth:`QPBuilder.lazy`), called through
+            a conditional: evaluated only where their flag is 1, in the VM and in C.
     """
 
     function: ca.Function
@@ -112,6 +114,7 @@ class FilterStep:
     hessian: np.ndarray
     parts: tuple[ca.Function, ...] = ()
     native: ca.Function | None = None
+    lazy_parts: tuple[ca.Function, ...] = ()
 
     @property
     def n_params(self) -> int:
@@ -121,6 +124,12 @@ class FilterStep:
     def n_instructions(self) -> int:
         """SX instructions of the step, its outlined parts included (a call counts once)."""
         return self.function.n_instructions() + sum(f.n_instructions() for f in self.parts)
+
+    @property
+    def n_lazy_instructions(self) -> int:
+        """Of :attr:`n_instructions`, those of the lazy terms (QPBuilder.lazy, e.g. Remark
+        2's search): evaluated only at a step where their flag is 1."""
+        return sum(f.n_instructions() for f in self.lazy_parts)
 
 
 @dataclass
@@ -184,6 +193,7 @@ class QPBuilder:
         self._calls: list[Any] = []  # (Function, arguments, placeholders of its outputs)
         self._outlining = False
         self._lazy: list[Lazy] = []
+        self._n_lazy = 0  # the first _n_lazy of _parts are lazy terms
 
     # -- inputs --------------------------------------------------------------------------
     def params(self, name: str, size: int) -> ca.SX:
@@ -318,7 +328,7 @@ class QPBuilder:
                       ca.vertcat(*(r.unit[1] for r in rows))] if rows else []  # fmt: skip
             parts.append((name, [*packed, *(e for _, _, e in rest)], lazy))
             layouts.append((rows, rest))
-        values, self._parts, self._calls = call_parts(common, parts)
+        values, self._parts, self._calls, self._n_lazy = call_parts(common, parts)
         for (rows, rest), vals in zip(layouts, values, strict=True):
             if rows:
                 width = vals[0].shape[1] // len(rows)
@@ -413,7 +423,7 @@ class QPBuilder:
         return FilterStep(
             function, post_function, self.diag, post, self.n, q, nz, k, tuple(p_blocks),
             tuple(settings), tuple(r.name for r in self._rows), np.array(H, dtype=float),
-            tuple(self._parts), native,
+            tuple(self._parts), native, tuple(self._parts[: self._n_lazy]),
         )  # fmt: skip
 
 
