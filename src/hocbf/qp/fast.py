@@ -104,7 +104,11 @@ class PreparedQP:
                   self._lam[:n])  # fmt: skip
         if key is None:
             inputs = (self.H.reshape(-1), *inputs)
-        check = CompiledFunction(_verdict_function(n, k, key), compile=compile, inputs=inputs)
+        # the VM runs the SX form faster; generated C of the MX form compiles in a time
+        # that does not grow with k (the same values)
+        symbols = ca.SX if CompileMode.parse(compile) is CompileMode.VM else ca.MX
+        verdict = _verdict_function(n, k, key, symbols)
+        check = CompiledFunction(verdict, compile=compile, inputs=inputs)
         self._check = check
         self._u = check.inputs[-3]
         self._verdict, self._clipped = check.outputs
@@ -218,23 +222,29 @@ def _prepare_function(n: int, k: int) -> ca.Function:
 
 
 @functools.cache  # one per size (and H): prepared QPs alike share their compiled code
-def _verdict_function(n: int, k: int, hessian: bytes | None = None) -> ca.Function:
+def _verdict_function(
+    n: int, k: int, hessian: bytes | None = None, symbols: type = ca.MX
+) -> ca.Function:
     """([H,] f, scaled A row-major, scaled blower, bupper, u, lam_a, lam_x), every input a
     flat vector -> ([residual, verified], u clipped to the box):
     :func:`hocbf.qp.measure.verdict_function` (A row-major is its At column-major, H is
     read as symmetric) and the clip. ``hessian``: a constant H (its bytes, row-major),
-    folded in; the H input is then left out."""
-    f, a_flat = ca.SX.sym("f", n), ca.SX.sym("A", n * k)
-    lo, hi, u = ca.SX.sym("blower", n + k), ca.SX.sym("bupper", n + k), ca.SX.sym("u", n)
-    lam_a, lam_x = ca.SX.sym("lam_a", k), ca.SX.sym("lam_x", n)
+    folded in; the H input is then left out. ``symbols``: ``ca.MX`` (whole-vector
+    operations: loops in C, so gcc's time does not grow with k) or ``ca.SX`` (one
+    instruction list: faster in CasADi's VM), the same values."""
+    f, a_flat = symbols.sym("f", n), symbols.sym("A", n * k)
+    lo, hi, u = symbols.sym("blower", n + k), symbols.sym("bupper", n + k), symbols.sym("u", n)
+    lam_a, lam_x = symbols.sym("lam_a", k), symbols.sym("lam_x", n)
     inputs = [f, a_flat, lo, hi, u, lam_a, lam_x]
     args = [f, ca.reshape(a_flat, n, k), lo, hi, u, lam_a, lam_x]
     if hessian is None:
-        h_flat = ca.SX.sym("H", n * n)
+        h_flat = symbols.sym("H", n * n)
         inputs, args = [h_flat, *inputs], [ca.reshape(h_flat, n, n), *args]
-        verdict = verdict_function(n, k)
+        verdict = verdict_function(n, k, symbols=symbols)
     else:
-        verdict = verdict_function(n, k, np.frombuffer(hessian).reshape(n, n))
-    residual, verified = verdict(*args)
+        verdict = verdict_function(n, k, np.frombuffer(hessian).reshape(n, n), symbols)
+    residual, verified = verdict.call(args)
     clipped = ca.fmin(ca.fmax(u, lo[:n]), hi[:n])
-    return ca.Function("qp_fast_verdict", inputs, [ca.vertcat(residual, verified), clipped])
+    outputs = [ca.vertcat(residual, verified), clipped]
+    options = {"cse": True} if symbols is ca.MX else {}
+    return ca.Function("qp_fast_verdict", inputs, outputs, options)
