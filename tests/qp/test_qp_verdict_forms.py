@@ -16,7 +16,7 @@ import unrolled_verdict
 
 from hocbf.core.compiled import CompileMode, compile_native
 from hocbf.qp import fast
-from hocbf.qp.measure import verdict_function
+from hocbf.qp.measure import verdict_function, violation_function
 
 
 def _case(rng, nz, k, trial):
@@ -101,3 +101,22 @@ def test_the_mx_form_generates_code_that_does_not_grow_with_the_rows():
     sx = [_c_lines(fast._verdict_function(2, k, np.eye(2).tobytes(), ca.SX)) for k in (8, 512)]
     assert mx[1] == mx[0]
     assert sx[1] > 20 * sx[0]  # the unrolled form grows with k (what the MX form avoids)
+
+
+@pytest.mark.parametrize("nz,k", [(1, 0), (2, 5), (3, 40)])
+def test_both_forms_of_the_row_violation_equal_the_unrolled_one(nz, k):
+    rng = np.random.default_rng(3 * nz + k)
+    At, lo, z = ca.SX.sym("At", nz, k), ca.SX.sym("blower", nz + k), ca.SX.sym("z", nz)
+    want_fn = ca.Function("want", [At, lo, z], [unrolled_verdict.row_violation(At.T, lo[nz:], z)])
+    forms = [violation_function(nz, k, s) for s in (ca.SX, ca.MX)]
+    flat = [ca.MX.sym("At", nz * k), ca.MX.sym("blower", nz + k), ca.MX.sym("z", nz)]
+    wrapped = ca.Function("flat", flat, forms[1].call([ca.reshape(flat[0], nz, k), *flat[1:]]))
+    compiled = compile_native(wrapped, CompileMode.JIT).function
+    for trial in range(200):
+        H, f, A, c, lo_box, hi, z_val, *_ = _case(rng, nz, k, trial)
+        A = A * rng.choice([1e-13, 1.0, 3.0], size=(k, 1))  # rows below the floor, unscaled ones
+        args = [A.T, np.r_[lo_box, c], z_val]
+        want = _bits(want_fn.call(args))
+        for fn in forms:
+            assert _bits(fn.call(args)) == want, (trial, fn)
+        assert _bits(compiled.call([A.ravel(), *args[1:]])) == want, trial

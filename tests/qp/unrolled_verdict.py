@@ -6,6 +6,7 @@ from typing import Any
 import casadi as ca
 
 from hocbf.qp.measure import KKT_TOL
+from hocbf.qp.problem import ROW_NORM_FLOOR
 from hocbf.qp.verify import PRIMAL_TOL
 
 
@@ -117,3 +118,20 @@ def verdict_function(nz: int, k: int, hessian: Any = None) -> ca.Function:
     if hessian is None:
         inputs, names = [H, *inputs], ["H", *names]
     return ca.Function("qp_verdict", inputs, [residual, verified], names, ["residual", "verified"])
+
+
+def row_scale(a: ca.SX) -> ca.SX:
+    """The scale of a row a (1, nz) or (nz,): ``||a||_inf`` where that is at least
+    ROW_NORM_FLOOR, else 1 -- :func:`hocbf.qp.problem.row_scales` (NumPy) and
+    ``hocbf_row_scale`` (C) in CasADi. Exactly 1 for a row at unit inf-norm."""
+    norm = ca.mmax(ca.fabs(a))
+    return ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
+
+
+def row_violation(A: ca.SX, c: ca.SX, z: ca.SX) -> ca.SX:
+    """qp.verify._row_violation: ``max(0, max_i (c_i - a_i z) / s_i)`` (box ignored;
+    switched-off rows give -inf, so they never count)."""
+    worst = ca.SX(0.0)
+    for i in range(A.shape[0]):
+        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / row_scale(A[i, :]))
+    return worst

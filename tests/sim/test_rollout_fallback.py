@@ -2,6 +2,7 @@
 fallback against simulate's Python path (statuses, counts, reasons, x, u, violation), and
 the steps it must still hand to Python (a failed check, the C fallback off, raise)."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -57,8 +58,14 @@ def test_certified_infeasible_steps_stay_in_c_and_equal_simulate(reference):
 
 def test_failed_relaxed_check_hands_the_step_to_python(reference, monkeypatch):
     # a relaxed point that violates by 1 more than it does fails the s <= s_lv + tol check
-    real = compiled_step.row_violation
-    monkeypatch.setattr(compiled_step, "row_violation", lambda A, c, z: real(A, c, z) + 1.0)
+    real = compiled_step.violation_function
+
+    def shifted(nz, k, symbols=ca.SX):
+        fn = real(nz, k, symbols)
+        args = [symbols.sym(f"a{i}", fn.sparsity_in(i)) for i in range(fn.n_in())]
+        return ca.Function("shifted", args, [fn.call(args)[0] + 1.0])
+
+    monkeypatch.setattr(compiled_step, "violation_function", shifted)
     traj = run(hocbf.rollout, compile="jit")
     assert_same_run(traj, reference)
     meta = traj.metadata["rollout"]

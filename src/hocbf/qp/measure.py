@@ -161,10 +161,23 @@ def verdict_function(nz: int, k: int, hessian: Any = None, symbols: Any = ca.SX)
                        ["residual", "verified"], options)  # fmt: skip
 
 
-def row_violation(A: ca.SX, c: ca.SX, z: ca.SX) -> ca.SX:
+def row_violation(A: Any, c: Any, z: Any) -> Any:
     """qp.verify._row_violation: ``max(0, max_i (c_i - a_i z) / s_i)`` (box ignored;
-    switched-off rows give -inf, so they never count)."""
-    worst = ca.SX(0.0)
-    for i in range(A.shape[0]):
-        worst = ca.fmax(worst, (c[i] - ca.dot(A[i, :].T, z)) / row_scale(A[i, :]))
-    return worst
+    switched-off rows give -inf, so they never count). SX or MX, on whole vectors: the
+    row scales are one fmax chain over the columns (:func:`row_scale` row by row)."""
+    if not A.shape[0]:
+        return _like(z, 0.0)
+    norm = ca.fabs(A[:, 0])
+    for j in range(1, A.shape[1]):
+        norm = ca.fmax(norm, ca.fabs(A[:, j]))
+    scale = ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
+    return ca.mmax(ca.vertcat(_like(z, 0.0), (c - ca.mtimes(A, z)) / scale))
+
+
+def violation_function(nz: int, k: int, symbols: Any = ca.SX) -> ca.Function:
+    """(At (nz, k), blower (nz + k,), z (nz,)) -> :func:`row_violation` of z, in SX or MX
+    (as :func:`verdict_function`)."""
+    At, lo, z = symbols.sym("At", nz, k), symbols.sym("blower", nz + k), symbols.sym("z", nz)
+    options = {"cse": True} if symbols is ca.MX else {}
+    return ca.Function("qp_row_violation", [At, lo, z], [row_violation(At.T, lo[nz:], z)],
+                       ["At", "blower", "z"], ["violation"], options)  # fmt: skip

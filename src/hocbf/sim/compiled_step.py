@@ -33,7 +33,7 @@ from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.step import FilterStep
-from hocbf.qp.measure import finite, row_violation, verdict_function
+from hocbf.qp.measure import finite, verdict_function, violation_function
 from hocbf.qp.verify import PRIMAL_TOL
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.plant import rk4_step_function
@@ -139,6 +139,8 @@ def compile_step(
         pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
         post, post_fallback, layout = post_functions(system, step, n, p_all, p_c, q, dt)
         graph = VMGraph(functools.partial(conic_step, terms, step, post, n, nz, p_all))
+        # the C loop's halves: the same values, the QP checks as loops (compiled only)
+        post, post_fallback, _ = post_functions(system, step, n, p_all, p_c, q, dt, True)
     compiled = CompiledStep(
         graph=graph,
         layout=layout,
@@ -171,9 +173,14 @@ def _default_inputs(compiled: CompiledStep) -> np.ndarray:
 
 
 def post_functions(
-    system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float
-) -> tuple[ca.Function, ca.Function, Outputs]:
+    system: ControlAffineSystem, step: FilterStep, n: int, p: int, p_c: int, q: int, dt: float,
+    loops: bool = False,
+) -> tuple[ca.Function, ca.Function, Outputs]:  # fmt: skip
     """The step after the QP, in SX, and its fallback form, with one layout.
+
+    ``loops``: the verdict is a call of its MX form (whole-vector loops in the generated
+    C, which then does not grow with the rows; for a step that is compiled) instead of
+    its SX form inlined (faster in CasADi's VM); the same values.
 
     ``hocbf_post``: (x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp,
     lam_a, lam_x) -> (x_next, out): the verdict, the clip, the post diagnostics and RK4
@@ -218,9 +225,8 @@ def post_functions(
 
     common = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp]
     # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
-    residual, verified = verdict_function(n_z, k, step.hessian)(
-        f, At, blower, bupper, z_qp, lam_a, lam_x
-    )
+    verdict = verdict_function(n_z, k, step.hessian, ca.MX if loops else ca.SX)
+    residual, verified = verdict.call([f, At, blower, bupper, z_qp, lam_a, lam_x], False, loops)
     # A verified point is clipped into the box (removes round-off only), as the driver does.
     u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
     z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
@@ -233,7 +239,8 @@ def post_functions(
     z_lo, z_hi = blower[:n_z], bupper[:n_z]
     outside = ca.mmax(ca.vertcat(0.0, z_lo - z_qp, z_qp - z_hi))
     z_clip = ca.fmin(ca.fmax(z_qp, z_lo), z_hi)
-    s_fb = row_violation(At.T, blower[n_z:], z_clip)
+    violation = violation_function(n_z, k, ca.MX if loops else ca.SX)
+    s_fb = violation.call([At, blower, z_clip], False, loops)[0]
     fb_ok = ca.logic_and(outside <= 1e-9, s_fb <= s_lv + PRIMAL_TOL * ca.fmax(1.0, s_lv))
     code = ca.if_else(fb_ok, float(Verdict.FALLBACK), float(Verdict.UNVERIFIED_QP))
     u = ca.fmin(ca.fmax(z_clip[:q], lo), hi)
