@@ -70,6 +70,12 @@ def _like(x: Any, value: float) -> Any:
     return ca.MX(value) if isinstance(x, ca.MX) else ca.SX(value)
 
 
+def _rows_times(A: Any, z: Any) -> Any:
+    """``A z`` (k,) as ``(z' A')'``: for A = At' the MX product then reads At as it is
+    (no transposed copy); each entry the same sum of products as ``A z``."""
+    return ca.mtimes(z.T, A.T).T
+
+
 def worst_violation(A: Any, c: Any, z: Any, lower: Any = None, upper: Any = None) -> Any:
     """qp.verify's measure of ``z`` for rows at unit inf-norm: ``max(0, max_j box
     violation, max_i c_i - a_i z)``. A (k, nz), c (k,), z (nz,), SX or MX; lower/upper
@@ -84,7 +90,7 @@ def worst_violation(A: Any, c: Any, z: Any, lower: Any = None, upper: Any = None
     if lower is not None:
         terms.append(ca.fmax(lower - z, z - upper))
     if A.shape[0]:
-        terms.append(c - ca.mtimes(A, z))
+        terms.append(c - _rows_times(A, z))
     return ca.mmax(ca.vertcat(*terms))
 
 
@@ -92,11 +98,12 @@ def data_ok(H: Any, f: Any, A: Any, c: Any, lower: Any, upper: Any) -> Any:
     """1 when the QP data can be verified (qp.verify.data_fault finds nothing): H, f, A
     finite; each c_i finite or -inf on a zero row (switched off); every box side an
     interval with lower < +inf, upper > -inf and lower <= upper (a NaN bound fails).
-    Finiteness is one sum (:func:`finite`). SX or MX, on whole vectors."""
-    parts = [H, f, A]
+    Finiteness is one sum (:func:`finite`, over A' column by column: the layout the
+    steps hand over, At). SX or MX, on whole vectors."""
+    parts = [H, f, A.T]
     if A.shape[0]:
         # c_i = -inf counts as 0 on a zero row (switched off), as inf on any other
-        zero_row = ca.sum2(ca.fabs(A)) == 0
+        zero_row = ca.sum1(ca.fabs(A.T)).T == 0
         parts.append(ca.if_else(c == -ca.inf, ca.if_else(zero_row, 0, ca.inf), c))
     box = [ca.logic_and(lower <= upper, lower < ca.inf), upper > -ca.inf]
     return ca.mmin(ca.vertcat(finite(*parts), *box))
@@ -118,7 +125,7 @@ def kkt_holds(H: Any, f: Any, A: Any, c: Any, z: Any, lam_a: Any, lam_x: Any, lo
     tol = KKT_TOL * ca.mmax(ca.vertcat(*terms))
     ok = [ca.mmax(ca.fabs(Hz + f + force + lam_x)) <= tol, finite(lam_a, lam_x)]
     if A.shape[0]:
-        slack = ca.mtimes(A, z) - c
+        slack = _rows_times(A, z) - c
         ok += [lam_a <= tol, ca.logic_or(lam_a >= -tol, slack <= PRIMAL_TOL)]
     ok.append(ca.logic_or(lam_x >= -tol, z - lower <= PRIMAL_TOL))
     ok.append(ca.logic_or(lam_x <= tol, upper - z <= PRIMAL_TOL))
@@ -167,11 +174,12 @@ def row_violation(A: Any, c: Any, z: Any) -> Any:
     row scales are one fmax chain over the columns (:func:`row_scale` row by row)."""
     if not A.shape[0]:
         return _like(z, 0.0)
-    norm = ca.fabs(A[:, 0])
+    At = A.T  # for A = At' (the steps' layout) its rows, without a transposed copy
+    norm = ca.fabs(At[0, :].T)
     for j in range(1, A.shape[1]):
-        norm = ca.fmax(norm, ca.fabs(A[:, j]))
+        norm = ca.fmax(norm, ca.fabs(At[j, :].T))
     scale = ca.if_else(norm >= ROW_NORM_FLOOR, norm, 1.0)
-    return ca.mmax(ca.vertcat(_like(z, 0.0), (c - ca.mtimes(A, z)) / scale))
+    return ca.mmax(ca.vertcat(_like(z, 0.0), (c - _rows_times(A, z)) / scale))
 
 
 def violation_function(nz: int, k: int, symbols: Any = ca.SX) -> ca.Function:
