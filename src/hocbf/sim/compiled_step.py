@@ -113,15 +113,7 @@ def compile_step(
         H, f, At, blower, bupper, use_qp, u_pass, flags, diag = step.function(
             t, x, u_nom, lo, hi, dlo, dhi, p, s
         )
-        # A step with non-finite QP data is left to the numeric driver (FAILED, named):
-        # the compiled QP gets harmless data (DAQP failing would abort the JIT chunk).
-        bad = flags[1] < 0.5
-        f = ca.if_else(bad, ca.SX.zeros(f.shape), f)
-        At = ca.if_else(bad, ca.SX.zeros(At.shape), At)
-        rows = blower[step.nz :]
-        blower = ca.vertcat(
-            blower[: step.nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows)
-        )
+        f, At, blower = _mask(step.nz, flags, f, At, blower)
         w_all = ca.vertcat(w_c, *extra)
         filter_inputs = w_all.numel() - p_c
         terms = ca.Function(
@@ -137,6 +129,8 @@ def compile_step(
     else:  # the step's first half for the C loop, every output dense
         symbols = terms.sx_in()
         pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
+        if step.native is not None:
+            pre = _native_pre(pre, step, (x, z, w_c), (u_nom, z_next), extra, p_c)
         post, post_fallback, layout = post_functions(system, step, n, p_all, p_c, q, dt)
         graph = VMGraph(functools.partial(conic_step, terms, step, post, n, nz, p_all))
         # the C loop's halves: the same values, the QP checks as loops (compiled only)
@@ -161,6 +155,47 @@ def compile_step(
         compiled.compile(mode, check_at)
     compiled.compile_s = time.perf_counter() - started
     return compiled
+
+
+def _native_pre(
+    pre: ca.Function, step: FilterStep, inputs: tuple, controller: tuple, extra: list,
+    p_c: int,
+) -> ca.Function:  # fmt: skip
+    """``pre`` as an MX Function that calls the filter's ``step.native`` (its parts'
+    outputs copied as blocks, so gcc's time on it grows linearly in the barriers) between
+    the controller's terms and the mask of a step with non-finite QP data, both SX
+    Functions of the same operations as ``pre``'s: the same values."""
+    x, z, w_c = inputs
+    mx = [ca.MX.sym(pre.name_in(i), pre.sparsity_in(i)) for i in range(pre.n_in())]
+    X, Z, W = mx
+    u_nom, z_next = ca.Function("hocbf_pre_ctrl", [x, z, w_c], list(controller)).call(
+        [X, Z, W[:p_c]]
+    )
+    pieces, at = [], p_c
+    for v in extra:
+        pieces.append(W[at : at + v.numel()])
+        at += v.numel()
+    lo, hi, dlo, dhi, t, p, s = pieces
+    H, f, At, blower, bupper, use_qp, u_pass, flags, diag = step.native.call(
+        [t, X, u_nom, lo, hi, dlo, dhi, p, s]
+    )
+    sx = [ca.SX.sym(n, shape) for n, shape in (("flags", flags.sparsity()),
+          ("f", f.sparsity()), ("At", At.sparsity()), ("blower", blower.sparsity()))]  # fmt: skip
+    masked = _mask(step.nz, *sx)
+    f, At, blower = ca.Function("hocbf_pre_mask", sx, masked).call([flags, f, At, blower])
+    outs = [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag]
+    return ca.Function("hocbf_pre", mx, [ca.densify(v) for v in outs])
+
+
+def _mask(nz: int, flags: Any, f: Any, At: Any, blower: Any) -> list[Any]:
+    """A step with non-finite QP data is left to the numeric driver (FAILED, named): the
+    compiled QP gets harmless data (DAQP failing would abort the JIT chunk)."""
+    bad = flags[1] < 0.5
+    f = ca.if_else(bad, ca.SX.zeros(f.shape), f)
+    At = ca.if_else(bad, ca.SX.zeros(At.shape), At)
+    rows = blower[nz:]
+    blower = ca.vertcat(blower[:nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows))
+    return [f, At, blower]
 
 
 def _default_inputs(compiled: CompiledStep) -> np.ndarray:

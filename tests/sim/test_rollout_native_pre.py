@@ -1,0 +1,41 @@
+"""The rollout's C loop reads the filter's step as ``step.native`` (the parts' outputs
+copied as blocks): its first half must equal the SX half it replaces bit for bit."""
+
+import numpy as np
+import pytest
+
+import hocbf
+from hocbf.bench.studies import ring_barriers
+from hocbf.controllers import PID
+from hocbf.core.compiled import CompileMode, compile_native
+from hocbf.sim import compiled_step
+
+
+def _steps(monkeypatch, make, n):
+    system, barriers = ring_barriers(n)
+    box = hocbf.InputBounds([-2.0, -2.0], [2.0, 2.0])
+    flt = make(system, barriers, box, compile="vm")
+    pid = PID(lambda t: (np.array([4.0, 0.1]), np.zeros(2)), [1.0] * 2, [0.1] * 2, [1.5] * 2,
+              box)  # fmt: skip
+    native = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
+    with monkeypatch.context() as m:
+        m.setattr(compiled_step, "_native_pre", lambda pre, *args: pre)
+        plain = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
+    return native, plain
+
+
+@pytest.mark.parametrize("make", [hocbf.HOCBFFilter, hocbf.FeasibilityGuaranteedFilter])
+def test_native_pre_equals_the_sx_pre_bitwise(monkeypatch, make):
+    native, plain = _steps(monkeypatch, make, 6)
+    assert native.pre.is_a("MXFunction") and plain.pre.is_a("SXFunction")
+    compiled = compile_native(native.pre, CompileMode.JIT).function
+    rng = np.random.default_rng(5)
+    w0 = compiled_step._default_inputs(native)
+    for trial in range(150):
+        x = np.r_[rng.uniform(-3.5, 3.5, 2), rng.uniform(-2, 2, 2)]
+        if trial % 10 == 0:
+            x[rng.integers(4)] = rng.choice([np.nan, np.inf])  # non-finite QP data
+        args = [x, rng.standard_normal(2), w0 + (trial % 3 == 0) * rng.normal(0, 0.1, w0.size)]
+        want = [np.asarray(v).tobytes() for v in plain.pre.call(args)]
+        for fn in (native.pre, compiled):
+            assert [np.asarray(v).tobytes() for v in fn.call(args)] == want, trial
