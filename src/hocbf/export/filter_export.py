@@ -50,8 +50,11 @@ def export_filter(
         )
     lower, upper = bounds.at(0.0)
     lower_rate, upper_rate = bounds.rate(0.0)
+    # the C of the block-copy form (gcc's time then grows linearly in the barriers), the
+    # same values as the SX step (FilterStep.native)
+    native = getattr(getattr(flt, "step", None), "native", None)
     return export_c(
-        step,
+        step if native is None else native,
         directory,
         name,
         n_states=step.numel_in(1),
