@@ -1,6 +1,7 @@
 """The rollout's C loop reads the filter's step as ``step.native`` (the parts' outputs
 copied as blocks): its first half must equal the SX half it replaces bit for bit."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -39,3 +40,29 @@ def test_native_pre_equals_the_sx_pre_bitwise(monkeypatch, make):
         want = [np.asarray(v).tobytes() for v in plain.pre.call(args)]
         for fn in (native.pre, compiled):
             assert [np.asarray(v).tobytes() for v in fn.call(args)] == want, trial
+
+
+@pytest.mark.parametrize("make", [hocbf.HOCBFFilter, hocbf.FeasibilityGuaranteedFilter])
+def test_the_c_loops_post_halves_equal_the_vm_ones_bitwise(monkeypatch, make):
+    native, _ = _steps(monkeypatch, make, 5)
+    n, _, p, _ = native.sizes
+    args = (ring_barriers(1)[0], native.step, n, p, p - native.n_filter_inputs, 2, 0.01)
+    vm = compiled_step.post_functions(*args)[:2]
+    loops = compiled_step.post_functions(*args, True)[:2]
+    assert all(fn.is_a("MXFunction") for fn in loops)
+    rng = np.random.default_rng(9)
+    for want_fn, fn in zip(vm, loops, strict=True):
+        flat = [ca.MX.sym(f"v{i}", fn.nnz_in(i)) for i in range(fn.n_in())]
+        shaped = [ca.reshape(v, fn.size_in(i)) for i, v in enumerate(flat)]
+        compiled = compile_native(ca.Function("flat", flat, fn.call(shaped)), CompileMode.JIT)
+        compiled = compiled.function
+        for trial in range(100):
+            values = [rng.standard_normal(fn.nnz_in(i)) for i in range(fn.n_in())]
+            values[7] = np.array([float(trial % 4 != 0)])  # use_qp
+            values[9] = np.array([0.0, float(trial % 7 != 0)])  # flags: finite or not
+            if trial % 5 == 0:
+                values[rng.integers(len(values))][0] = rng.choice([np.nan, np.inf, -0.0])
+            shaped = [np.reshape(v, fn.size_in(i), order="F") for i, v in enumerate(values)]
+            want = [np.asarray(v).tobytes() for v in want_fn.call(shaped)]
+            assert [np.asarray(v).tobytes() for v in fn.call(shaped)] == want, trial
+            assert [np.asarray(v).tobytes() for v in compiled.call(values)] == want, trial

@@ -32,12 +32,12 @@ def native_step(
     for k, (fn, args, _) in enumerate(calls):
         if not all(a.sparsity().is_dense() for a in args):
             return None
-        results += fn.call(_as_mx(f"{name}_args{k}", inputs, mx, args))
-    values = _as_mx(f"{name}_core", [*inputs, *held], [*mx, *results], outputs)
+        results += fn.call(as_mx(f"{name}_args{k}", inputs, mx, args))
+    values = as_mx(f"{name}_core", [*inputs, *held], [*mx, *results], outputs)
     return ca.Function(name, mx, values, list(input_names), list(output_names))
 
 
-def _as_mx(name: str, sources: list[ca.SX], mx: list[Any], exprs: list[ca.SX]) -> list[Any]:
+def as_mx(name: str, sources: list[ca.SX], mx: list[Any], exprs: list[ca.SX]) -> list[Any]:
     """Dense ``exprs`` in the symbols ``sources`` as MX in ``mx`` (the sources' MX
     counterparts): entries that are one of those symbols are copied from them (runs of
     consecutive entries of one source as one slice), the others computed by one SX

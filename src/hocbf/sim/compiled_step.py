@@ -32,6 +32,7 @@ from hocbf.core.compiled import CompileMode
 from hocbf.core.system import ControlAffineSystem
 from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
+from hocbf.filters.native_step import as_mx
 from hocbf.filters.step import FilterStep
 from hocbf.qp.measure import finite, verdict_function, violation_function
 from hocbf.qp.verify import PRIMAL_TOL
@@ -163,8 +164,8 @@ def _native_pre(
 ) -> ca.Function:  # fmt: skip
     """``pre`` as an MX Function that calls the filter's ``step.native`` (its parts'
     outputs copied as blocks, so gcc's time on it grows linearly in the barriers) between
-    the controller's terms and the mask of a step with non-finite QP data, both SX
-    Functions of the same operations as ``pre``'s: the same values."""
+    the controller's terms (an SX Function) and the mask of a step with non-finite QP
+    data (MX loops), the same operations as ``pre``'s: the same values."""
     x, z, w_c = inputs
     mx = [ca.MX.sym(pre.name_in(i), pre.sparsity_in(i)) for i in range(pre.n_in())]
     X, Z, W = mx
@@ -179,10 +180,7 @@ def _native_pre(
     H, f, At, blower, bupper, use_qp, u_pass, flags, diag = step.native.call(
         [t, X, u_nom, lo, hi, dlo, dhi, p, s]
     )
-    sx = [ca.SX.sym(n, shape) for n, shape in (("flags", flags.sparsity()),
-          ("f", f.sparsity()), ("At", At.sparsity()), ("blower", blower.sparsity()))]  # fmt: skip
-    masked = _mask(step.nz, *sx)
-    f, At, blower = ca.Function("hocbf_pre_mask", sx, masked).call([flags, f, At, blower])
+    f, At, blower = _mask(step.nz, flags, f, At, blower)  # as MX: the same operations
     outs = [u_nom, z_next, H, f, At, blower, bupper, use_qp, u_pass, flags, diag]
     return ca.Function("hocbf_pre", mx, [ca.densify(v) for v in outs])
 
@@ -190,9 +188,9 @@ def _native_pre(
 def _mask(nz: int, flags: Any, f: Any, At: Any, blower: Any) -> list[Any]:
     """A step with non-finite QP data is left to the numeric driver (FAILED, named): the
     compiled QP gets harmless data (DAQP failing would abort the JIT chunk)."""
-    bad = flags[1] < 0.5
-    f = ca.if_else(bad, ca.SX.zeros(f.shape), f)
-    At = ca.if_else(bad, ca.SX.zeros(At.shape), At)
+    bad = flags[1] < 0.5  # SX or MX (the same expression either way)
+    f = ca.if_else(bad, type(f).zeros(f.shape), f)
+    At = ca.if_else(bad, type(At).zeros(At.shape), At)
     rows = blower[nz:]
     blower = ca.vertcat(blower[:nz], ca.if_else(bad, -ca.inf * ca.DM.ones(rows.shape), rows))
     return [f, At, blower]
@@ -261,24 +259,53 @@ def post_functions(
     common = [x, w, u_nom, f, At, blower, bupper, use_qp, u_pass, flags, diag, z_qp]
     # The verdict from the QP data and DAQP's point and multipliers (hocbf.qp.measure).
     verdict = verdict_function(n_z, k, step.hessian, ca.MX if loops else ca.SX)
-    residual, verified = verdict.call([f, At, blower, bupper, z_qp, lam_a, lam_x], False, loops)
+    qp_args = [f, At, blower, bupper, z_qp, lam_a, lam_x]
+    if loops:  # placeholders: the MX Function around calls the MX verdict
+        residual, verified = ca.SX.sym("residual"), ca.SX.sym("verified")
+    else:
+        residual, verified = verdict.call(qp_args)
     # A verified point is clipped into the box (removes round-off only), as the driver does.
     u = ca.if_else(use_qp, ca.fmin(ca.fmax(z_qp[:q], lo), hi), u_pass)
     z_post = ca.if_else(use_qp, z_qp, ca.vertcat(u_pass, ca.DM.zeros(n_z - q)))
     unverified = ca.logic_and(use_qp, verified < 0.5)
     code = ca.if_else(unverified, float(Verdict.UNVERIFIED_QP), float(Verdict.TRUSTED))
     outputs, layout = finish(u, z_post, code, residual, ca.SX.zeros(2))
-    post = ca.Function("hocbf_post", [*common, lam_a, lam_x], outputs)
+    if loops:  # the MX inputs f, At, blower, bupper, z_qp, lam_a, lam_x
+        picks = (3, 4, 5, 6, 11, 12, 13)
+        post = _around("hocbf_post", [*common, lam_a, lam_x], outputs, [residual, verified],
+                       lambda mx: verdict.call([mx[i] for i in picks]))  # fmt: skip
+    else:
+        post = ca.Function("hocbf_post", [*common, lam_a, lam_x], outputs)
     # The fallback point: clipped into the whole box (u and extra variables), as
     # qp.verify._into_box does, after checking that it left the box by round-off only.
     z_lo, z_hi = blower[:n_z], bupper[:n_z]
     outside = ca.mmax(ca.vertcat(0.0, z_lo - z_qp, z_qp - z_hi))
     z_clip = ca.fmin(ca.fmax(z_qp, z_lo), z_hi)
     violation = violation_function(n_z, k, ca.MX if loops else ca.SX)
-    s_fb = violation.call([At, blower, z_clip], False, loops)[0]
+    s_fb = ca.SX.sym("s_fb") if loops else violation.call([At, blower, z_clip])[0]
     fb_ok = ca.logic_and(outside <= 1e-9, s_fb <= s_lv + PRIMAL_TOL * ca.fmax(1.0, s_lv))
     code = ca.if_else(fb_ok, float(Verdict.FALLBACK), float(Verdict.UNVERIFIED_QP))
     u = ca.fmin(ca.fmax(z_clip[:q], lo), hi)
     outputs, _ = finish(u, z_clip, code, ca.SX(np.nan), ca.vertcat(s_lv, s_fb))
-    fallback = ca.Function("hocbf_post_fallback", [*common, s_lv], outputs)
+    if not loops:
+        fallback = ca.Function("hocbf_post_fallback", [*common, s_lv], outputs)
+        return post, fallback, layout
+
+    def clipped_violation(mx: list) -> list:
+        z_in, lo_in, hi_in = mx[11], mx[5][:n_z], mx[6][:n_z]
+        return violation.call([mx[4], mx[5], ca.fmin(ca.fmax(z_in, lo_in), hi_in)])
+
+    fallback = _around("hocbf_post_fallback", [*common, s_lv], outputs, [s_fb], clipped_violation)
     return post, fallback, layout
+
+
+def _around(
+    name: str, inputs: list[ca.SX], outputs: list[ca.SX], held: list[ca.SX], compute: Any
+) -> ca.Function:
+    """``inputs`` -> ``outputs`` (SX in ``inputs`` and the placeholders ``held``) as an MX
+    Function: ``compute`` (MX inputs -> the held values, e.g. a call of the MX verdict)
+    and one SX Function for the rest, entries that are inputs copied as blocks
+    (:func:`hocbf.filters.native_step.as_mx`): the same operations, the same values."""
+    mx = [ca.MX.sym(f"i{i}", v.sparsity()) for i, v in enumerate(inputs)]
+    values = compute(mx)
+    return ca.Function(name, mx, as_mx(f"{name}_core", [*inputs, *held], [*mx, *values], outputs))
