@@ -129,7 +129,8 @@ def kkt_holds(H: Any, f: Any, A: Any, c: Any, z: Any, lam_a: Any, lam_x: Any, lo
         ok += [lam_a <= tol, ca.logic_or(lam_a >= -tol, slack <= PRIMAL_TOL)]
     ok.append(ca.logic_or(lam_x >= -tol, z - lower <= PRIMAL_TOL))
     ok.append(ca.logic_or(lam_x <= tol, upper - z <= PRIMAL_TOL))
-    return ca.mmin(ca.vertcat(*ok))
+    flags = ca.vertcat(*ok)  # each 0 or 1: all hold where their (exact) sum is their count
+    return ca.sum1(flags) == flags.numel()
 
 
 def verdict_function(nz: int, k: int, hessian: Any = None, symbols: Any = ca.SX) -> ca.Function:
