@@ -120,3 +120,13 @@ def test_both_forms_of_the_row_violation_equal_the_unrolled_one(nz, k):
         for fn in forms:
             assert _bits(fn.call(args)) == want, (trial, fn)
         assert _bits(compiled.call([A.ravel(), *args[1:]])) == want, trial
+
+
+def test_prepared_qp_compiles_the_mx_form_and_keeps_sx_for_the_vm(monkeypatch):
+    def form(compile):
+        return fast.PreparedQP(2, 3, compile=compile, hessian=np.eye(2))._check.function
+
+    assert form("jit").is_a("MXFunction") and form("auto").is_a("MXFunction")
+    assert form("vm").is_a("SXFunction")
+    monkeypatch.setattr(fast, "find_compiler", lambda: None)  # auto then runs in the VM
+    assert form("auto").is_a("SXFunction")

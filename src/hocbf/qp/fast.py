@@ -27,7 +27,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from hocbf.core.compiled import CompiledFunction, CompileMode
+from hocbf.core.compiled import CompiledFunction, CompileMode, find_compiler
 from hocbf.errors import DimensionError
 from hocbf.qp.backends import daqp_result, load_backend
 from hocbf.qp.daqp_direct import direct_solver
@@ -106,7 +106,9 @@ class PreparedQP:
             inputs = (self.H.reshape(-1), *inputs)
         # the VM runs the SX form faster; generated C of the MX form compiles in a time
         # that does not grow with k (the same values)
-        symbols = ca.SX if CompileMode.parse(compile) is CompileMode.VM else ca.MX
+        mode = CompileMode.parse(compile)
+        vm = mode is CompileMode.VM or (mode is CompileMode.AUTO and find_compiler() is None)
+        symbols = ca.SX if vm else ca.MX
         verdict = _verdict_function(n, k, key, symbols)
         check = CompiledFunction(verdict, compile=compile, inputs=inputs)
         self._check = check
