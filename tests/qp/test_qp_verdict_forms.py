@@ -16,7 +16,7 @@ import unrolled_verdict
 
 from hocbf.core.compiled import CompileMode, compile_native
 from hocbf.qp import fast
-from hocbf.qp.measure import verdict_function, violation_function
+from hocbf.qp.measure import LOOP_ROWS, verdict_function, violation_function
 
 
 def _case(rng, nz, k, trial):
@@ -122,11 +122,12 @@ def test_both_forms_of_the_row_violation_equal_the_unrolled_one(nz, k):
         assert _bits(compiled.call([A.ravel(), *args[1:]])) == want, trial
 
 
-def test_prepared_qp_compiles_the_mx_form_and_keeps_sx_for_the_vm(monkeypatch):
-    def form(compile):
-        return fast.PreparedQP(2, 3, compile=compile, hessian=np.eye(2))._check.function
+def test_prepared_qp_compiles_the_mx_form_for_many_rows_and_sx_for_few_or_the_vm(monkeypatch):
+    def form(compile, k=LOOP_ROWS):
+        return fast.PreparedQP(2, k, compile=compile, hessian=np.eye(2))._check.function
 
     assert form("jit").is_a("MXFunction") and form("auto").is_a("MXFunction")
+    assert form("jit", LOOP_ROWS - 1).is_a("SXFunction")  # a few rows: unrolled is faster
     assert form("vm").is_a("SXFunction")
     monkeypatch.setattr(fast, "find_compiler", lambda: None)  # auto then runs in the VM
     assert form("auto").is_a("SXFunction")

@@ -18,11 +18,23 @@ def _steps(monkeypatch, make, n):
     flt = make(system, barriers, box, compile="vm")
     pid = PID(lambda t: (np.array([4.0, 0.1]), np.zeros(2)), [1.0] * 2, [0.1] * 2, [1.5] * 2,
               box)  # fmt: skip
-    native = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
-    with monkeypatch.context() as m:
+    with monkeypatch.context() as m:  # loops for any number of rows
+        m.setattr(compiled_step, "LOOP_ROWS", 0)
+        native = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
         m.setattr(compiled_step, "_native_pre", lambda pre, *args: pre)
         plain = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
     return native, plain
+
+
+def test_a_step_with_few_rows_keeps_the_unrolled_sx_halves():
+    system, barriers = ring_barriers(6)
+    box = hocbf.InputBounds([-2.0, -2.0], [2.0, 2.0])
+    flt = hocbf.HOCBFFilter(system, barriers, box, compile="vm")
+    pid = PID(lambda t: (np.array([4.0, 0.1]), np.zeros(2)), [1.0] * 2, [0.1] * 2, [1.5] * 2,
+              box)  # fmt: skip
+    few = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
+    assert flt.step.k < compiled_step.LOOP_ROWS
+    assert all(fn.is_a("SXFunction") for fn in (few.pre, few.post, few.post_fallback))
 
 
 @pytest.mark.parametrize("make", [hocbf.HOCBFFilter, hocbf.FeasibilityGuaranteedFilter])

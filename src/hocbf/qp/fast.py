@@ -31,7 +31,7 @@ from hocbf.core.compiled import CompiledFunction, CompileMode, find_compiler
 from hocbf.errors import DimensionError
 from hocbf.qp.backends import daqp_result, load_backend
 from hocbf.qp.daqp_direct import direct_solver
-from hocbf.qp.measure import unit_rows, verdict_function
+from hocbf.qp.measure import LOOP_ROWS, unit_rows, verdict_function
 from hocbf.qp.problem import QP, QPSolution, QPStatus
 from hocbf.qp.solve import OPTIMAL_REASON, verify
 
@@ -104,11 +104,11 @@ class PreparedQP:
                   self._lam[:n])  # fmt: skip
         if key is None:
             inputs = (self.H.reshape(-1), *inputs)
-        # the VM runs the SX form faster; generated C of the MX form compiles in a time
-        # that does not grow with k (the same values)
+        # the VM and a few rows run the SX form faster; generated C of the MX form compiles
+        # in a time that does not grow with k (the same values)
         mode = CompileMode.parse(compile)
         vm = mode is CompileMode.VM or (mode is CompileMode.AUTO and find_compiler() is None)
-        symbols = ca.SX if vm else ca.MX
+        symbols = ca.SX if vm or k < LOOP_ROWS else ca.MX
         verdict = _verdict_function(n, k, key, symbols)
         check = CompiledFunction(verdict, compile=compile, inputs=inputs)
         self._check = check

@@ -31,6 +31,11 @@ KKT_TOL = 1e-9
 terms (``max(1, |f|, |H z|, |A' lam_a|, |lam_x|)``); DAQP's active-set answers meet it to
 ~1e-15, the tolerance only absorbs round-off."""
 
+LOOP_ROWS = 32
+"""Rows from which compiled code takes the verdict's MX form (whole-vector loops: its C
+does not grow with the rows) rather than the unrolled SX form (faster per step: on the
+arm's QP (55) rollout the MX form cost about 20 %). Both give the same values."""
+
 
 def finite(*exprs: Any) -> Any:
     """1 when the sum of every entry of ``exprs`` is finite (so is each entry), else 0.

@@ -34,7 +34,7 @@ from hocbf.errors import NotCompilableError
 from hocbf.filters.base import SafetyFilter
 from hocbf.filters.native_step import as_mx
 from hocbf.filters.step import FilterStep
-from hocbf.qp.measure import finite, verdict_function, violation_function
+from hocbf.qp.measure import LOOP_ROWS, finite, verdict_function, violation_function
 from hocbf.qp.verify import PRIMAL_TOL
 from hocbf.sim.outputs import Outputs
 from hocbf.sim.plant import rk4_step_function
@@ -130,12 +130,14 @@ def compile_step(
     else:  # the step's first half for the C loop, every output dense
         symbols = terms.sx_in()
         pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
-        if step.native is not None:
+        loops = step.k >= LOOP_ROWS  # block copies and loops where the rows make C grow
+        if loops and step.native is not None:
             pre = _native_pre(pre, step, (x, z, w_c), (u_nom, z_next), extra, p_c)
         post, post_fallback, layout = post_functions(system, step, n, p_all, p_c, q, dt)
         graph = VMGraph(functools.partial(conic_step, terms, step, post, n, nz, p_all))
         # the C loop's halves: the same values, the QP checks as loops (compiled only)
-        post, post_fallback, _ = post_functions(system, step, n, p_all, p_c, q, dt, True)
+        if loops:
+            post, post_fallback, _ = post_functions(system, step, n, p_all, p_c, q, dt, True)
     compiled = CompiledStep(
         graph=graph,
         layout=layout,
