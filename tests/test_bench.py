@@ -82,3 +82,13 @@ def test_scale_slopes_read_linear_and_quadratic_growth():
     assert abs(slopes["cold_cpu_s"] - 1) < 1e-9
     assert abs(slopes["instructions"] - 2) < 1e-9
     assert abs(slopes["step_over_daqp_us"] - 1) < 1e-9
+
+
+def test_a_target_line_reads_compile_targets_in_seconds_and_steps_in_us():
+    from hocbf.bench.report import target_line
+
+    cold = {"case": "QP (20), 256 discs: cold start", "statistic": "cold_cpu_s",
+            "value_s": 31.0, "limit_s": 30.0, "met": False}  # fmt: skip
+    step = {"case": "arm", "statistic": "median_us", "value_us": 1.0, "limit_us": 2.0, "met": True}
+    assert target_line(cold).endswith("cold_cpu_s = 31.0 s (target < 30.0 s): MISSED by 1.0 s")
+    assert target_line(step) == "arm: median_us = 1.0 us (target < 2.0 us): met"

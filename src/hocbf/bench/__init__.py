@@ -102,9 +102,9 @@ def run_bench(
     result["memory"] = memory.result()
     result["memory"]["concurrent_with"] = "hocbf reproduce" if reproduce else "nothing"
     result["total_s"] = time.perf_counter() - started
-    print_report(result, stream or sys.stdout)
-    if json_path is not None:
+    if json_path is not None:  # first: a report that fails loses no measurement
         Path(json_path).write_text(json.dumps(result, indent=2, default=_jsonable))
+    print_report(result, stream or sys.stdout)
     return result
 
 

@@ -45,11 +45,7 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
         w(f"skipped: {s['case']} ({s['reason']})\n")
     w("\ntargets:\n")
     for t in result["targets"]:
-        verdict = "met" if t["met"] else f"MISSED by {t['value_us'] - t['limit_us']:.1f} us"
-        w(
-            f"  {t['case']}: {t['statistic']} = {t['value_us']:.1f} us "
-            f"(target < {t['limit_us']:.1f} us): {verdict}\n"
-        )
+        w(f"  {target_line(t)}\n")
     ex = result.get("export")
     if ex:
         if "error" in ex:
@@ -141,3 +137,13 @@ def print_report(result: dict[str, Any], out: TextIO) -> None:
             f"{r['wall_s']:7.2f} {r['per_step_us']:8.1f} {r['trajectory_mb']:8.2f}\n"
         )
     w(f"\ntotal: {result['total_s']:.0f} s\n")
+
+
+def target_line(t: dict[str, Any]) -> str:
+    """One target as a line: a time per step in us (``value_us``) or a compile time in s
+    (``value_s``), its limit and whether it was met."""
+    unit = "us" if "value_us" in t else "s"
+    value, limit = t[f"value_{unit}"], t[f"limit_{unit}"]
+    verdict = "met" if t["met"] else f"MISSED by {value - limit:.1f} {unit}"
+    what = f"{t['case']}: {t['statistic']} = {value:.1f} {unit}"
+    return f"{what} (target < {limit:.1f} {unit}): {verdict}"
