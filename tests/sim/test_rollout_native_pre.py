@@ -9,6 +9,7 @@ import hocbf
 from hocbf.bench.studies import ring_barriers
 from hocbf.controllers import PID
 from hocbf.core.compiled import CompileMode, compile_native
+from hocbf.filters import step as filter_step
 from hocbf.sim import compiled_step
 
 
@@ -18,8 +19,9 @@ def _steps(monkeypatch, make, n):
     flt = make(system, barriers, box, compile="vm")
     pid = PID(lambda t: (np.array([4.0, 0.1]), np.zeros(2)), [1.0] * 2, [0.1] * 2, [1.5] * 2,
               box)  # fmt: skip
-    with monkeypatch.context() as m:  # loops for any number of rows
+    with monkeypatch.context() as m:  # loops and block copies for any number of rows
         m.setattr(compiled_step, "LOOP_ROWS", 0)
+        m.setattr(filter_step, "LOOP_ROWS", 0)
         native = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
         m.setattr(compiled_step, "_native_pre", lambda pre, *args: pre)
         plain = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
@@ -33,7 +35,8 @@ def test_a_step_with_few_rows_keeps_the_unrolled_sx_halves():
     pid = PID(lambda t: (np.array([4.0, 0.1]), np.zeros(2)), [1.0] * 2, [0.1] * 2, [1.5] * 2,
               box)  # fmt: skip
     few = compiled_step.compile_step(system, pid, flt, 0.01, CompileMode.VM)
-    assert flt.step.k < compiled_step.LOOP_ROWS
+    assert flt.step.k < compiled_step.LOOP_ROWS and flt.step.native is not None
+    assert flt.step.c_function is flt.step.function  # every C driver gets the SX step
     assert all(fn.is_a("SXFunction") for fn in (few.pre, few.post, few.post_fallback))
 
 

@@ -50,11 +50,10 @@ def export_filter(
         )
     lower, upper = bounds.at(0.0)
     lower_rate, upper_rate = bounds.rate(0.0)
-    # the C of the block-copy form (gcc's time then grows linearly in the barriers), the
-    # same values as the SX step (FilterStep.native)
-    native = getattr(getattr(flt, "step", None), "native", None)
+    # many rows: the C of the block-copy form (FilterStep.c_function), the same values
+    c_form = getattr(getattr(flt, "step", None), "c_function", None)
     return export_c(
-        step if native is None else native,
+        step if c_form is None else c_form,
         directory,
         name,
         n_states=step.numel_in(1),

@@ -60,7 +60,7 @@ class StepDriver:
         outputs = (qp.H.reshape(-1), qp.f, qp.A.reshape(-1), qp.blower, qp.bupper)
         # the C compiler gets the MX form (block copies of the parts' outputs), the VM
         # the SX step (no MX node overhead); the values are the same
-        native = step.native if mode is not CompileMode.VM and step.native else step.function
+        native = step.function if mode is CompileMode.VM else step.c_function
         # with DAQP on the direct call, the step's library also holds the one C call of
         # step, DAQP and verdict (filters/fused_step.py)
         fuse = solver == "daqp" and qp._direct is not None and FUSED

@@ -23,7 +23,7 @@ from hocbf.errors import DimensionError
 from hocbf.filters.diagnostics import Diagnostics
 from hocbf.filters.native_step import native_step
 from hocbf.filters.outline import Lazy, call_parts
-from hocbf.qp.measure import row_scale
+from hocbf.qp.measure import LOOP_ROWS, row_scale
 
 STEP_INPUTS = ("t", "x", "u_nom", "lower", "upper", "lower_rate", "upper_rate", "p", "s")
 STEP_OUTPUTS = ("H", "f", "At", "blower", "bupper", "mode", "u_pass", "flags", "diag")
@@ -115,6 +115,16 @@ class FilterStep:
     parts: tuple[ca.Function, ...] = ()
     native: ca.Function | None = None
     lazy_parts: tuple[ca.Function, ...] = ()
+
+    @property
+    def c_function(self) -> ca.Function:
+        """The step a C compiler gets: ``native`` (block copies) from
+        :data:`hocbf.qp.measure.LOOP_ROWS` rows, where the SX step's C grows with the rows,
+        else the SX ``function`` (faster with few rows: the arm's 2,000-step rollout 2.7 ms
+        against 3.4 ms with block copies). The same values either way."""
+        if self.native is not None and self.k >= LOOP_ROWS:
+            return self.native
+        return self.function
 
     @property
     def n_params(self) -> int:

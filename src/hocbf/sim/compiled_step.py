@@ -130,8 +130,8 @@ def compile_step(
     else:  # the step's first half for the C loop, every output dense
         symbols = terms.sx_in()
         pre = ca.Function("hocbf_pre", symbols, [ca.densify(v) for v in terms.call(symbols)])
-        loops = step.k >= LOOP_ROWS  # block copies and loops where the rows make C grow
-        if loops and step.native is not None:
+        loops = step.k >= LOOP_ROWS  # the verdict as loops where the rows make C grow
+        if step.c_function is not step.function:  # and the step's block copies
             pre = _native_pre(pre, step, (x, z, w_c), (u_nom, z_next), extra, p_c)
         post, post_fallback, layout = post_functions(system, step, n, p_all, p_c, q, dt)
         graph = VMGraph(functools.partial(conic_step, terms, step, post, n, nz, p_all))
